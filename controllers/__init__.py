@@ -1,0 +1,33 @@
+"""Controllers of tt3000-bench: pure numpy/scipy, no simulator.
+
+The contract lives in :mod:`controllers.base`.  Built-ins register through the entry-point group
+``tt3000.controllers``, like third-party plug-ins.
+"""
+
+from controllers.base import (
+    API_VERSION,
+    ArmInfo,
+    ConfigError,
+    Controller,
+    ControllerBase,
+    ControllerError,
+    FrictionLaw,
+    JointState,
+    NominalModel,
+    Param,
+    Reference,
+)
+
+__all__ = [
+    "API_VERSION",
+    "ArmInfo",
+    "ConfigError",
+    "Controller",
+    "ControllerBase",
+    "ControllerError",
+    "FrictionLaw",
+    "JointState",
+    "NominalModel",
+    "Param",
+    "Reference",
+]

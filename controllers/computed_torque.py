@@ -1,0 +1,59 @@
+"""Computed-torque baseline on the controller's nominal model (never the simulator's truth).
+
+tau = M_hat(q) (qdd_m + Kv e_dot + Kp e) + h_hat(q, qd) + F_hat(qd),  e = q_m - q,
+
+with M_hat, h_hat and F_hat from ArmInfo's nominal model: eq. 4.2 and its identified friction, by
+default evaluated at the measured velocity.  Eq. 4.2's M_hat is indefinite for |q2| < 25.4 deg
+(PAPER.md, erratum 1): this baseline shows what that imperfect knowledge costs.  The gains are in
+acceleration space, so they scale with the inertia.  ``payload`` (kg) adds an assumed point mass at
+the tool flange to the nominal model (a designer who knows the load); default 0.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from controllers.base import ArmInfo, ControllerBase, JointState, Param, Reference
+
+
+class ComputedTorque(ControllerBase):
+    """Computed torque with acceleration-space PD on the nominal (eq. 4.2) model."""
+
+    name = "computed_torque"
+    description = "computed torque on the nominal eq. 4.2 model with its friction"
+    params: ClassVar[dict[str, Param]] = {
+        "kp": Param(500.0, "proportional gain, 1/s^2 (one or per joint)", kind="vector", low=0.0, tune=(50.0, 5000.0)),
+        "kv": Param(45.0, "derivative gain, 1/s (one or per joint)", kind="vector", low=0.0, tune=(5.0, 150.0)),
+        "friction": Param("measured", "friction compensation at the 'measured' or 'desired' velocity, or 'none'",
+                          kind="str", choices=("measured", "desired", "none")),
+        "payload": Param(0.0, "assumed payload at the flange in the nominal model, kg", low=0.0),
+    }
+
+    def __init__(self, **params: Any) -> None:
+        super().__init__(**params)
+        self._tau = np.zeros(0)
+
+    def configure(self, arm: ArmInfo) -> None:
+        super().configure(arm)
+        self.kp = self.vector("kp", arm.n)
+        self.kv = self.vector("kv", arm.n)
+        self.model = arm.nominal.with_payload(self.p["payload"]) if self.p["payload"] else arm.nominal
+        self._tau = np.zeros(arm.n)
+
+    def update(self, t: float, dt: float, state: JointState, ref: Reference) -> np.ndarray:
+        e = ref.q_m - state.q
+        e_dot = ref.qd_m - state.qd
+        v = ref.qdd_m + self.kv * e_dot + self.kp * e
+        tau = self.model.mass_matrix(state.q) @ v + self.model.bias(state.q, state.qd)
+        mode = self.p["friction"]
+        if mode == "measured":
+            tau = tau + self.model.friction.torque(state.qd)
+        elif mode == "desired":
+            tau = tau + self.model.friction.torque(ref.qd_m)
+        self._tau = tau
+        return tau
+
+    def telemetry(self) -> dict[str, Any]:
+        return {}

@@ -25,7 +25,9 @@
   </custom>
 
   <default>
-    <joint type="hinge" axis="0 0 1" limited="true"/>
+    <!-- Stiff frictionloss constraint: real stiction (creep < 2e-3 rad/s under torques below the
+         Coulomb level); the time constant stays above 2 sim_dt for sim_dt <= 1 ms. -->
+    <joint type="hinge" axis="0 0 1" limited="true" solreffriction="0.002 1" solimpfriction="0.999 0.999 0.001"/>
     <geom contype="0" conaffinity="0" group="1"/>
     <default class="t1">
       <!-- damping = (f_v- + f_v+)/2, frictionloss = (f_c+ - f_c-)/2 -->

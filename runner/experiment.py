@@ -1,0 +1,126 @@
+"""One experiment run end to end: resolve, validate, simulate, write the outputs of a run.
+
+Everything that can be wrong with the input (scenario, controller name, parameters, the
+controller's own configure) is checked before the output directory is touched, so bad input
+leaves nothing written.  Used by ``tt3000 run``, ``reproduce`` and ``sweep``.
+"""
+
+from __future__ import annotations
+
+import math
+import platform
+from dataclasses import dataclass
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controllers.base import ConfigError
+from runner.loop import SimResult, simulate
+from runner.metrics import compute_metrics
+from runner.plant import Plant
+from runner.recording import write_json, write_run_recording, write_timeseries_csv
+from runner.registry import RegistryError, instantiate
+from runner.scenario import Scenario
+
+
+class InputError(ValueError):
+    """Bad input from the user (exit code 2): the message names the field and the fix."""
+
+
+def versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for dist, key in (("tt3000-bench", "tt3000-bench"), ("mujoco", "mujoco"), ("rerun-sdk", "rerun-sdk"), ("numpy", "numpy")):
+        try:
+            out[key] = version(dist)
+        except PackageNotFoundError:
+            out[key] = "unknown"
+    return out
+
+
+@dataclass
+class Prepared:
+    """A run ready to simulate: scenario, plant, configured controller and its description."""
+
+    scenario: Scenario
+    plant: Plant
+    controller: Any
+    spec: str
+    origin: str
+    params: dict[str, Any]
+
+    def config(self) -> dict[str, Any]:
+        resolved = getattr(self.controller, "p", None)
+        return {
+            "scenario": _jsonable(self.scenario.data),
+            "scenario_source": self.scenario.source,
+            "controller": {
+                "spec": self.spec,
+                "class": f"{type(self.controller).__module__}.{type(self.controller).__qualname__}",
+                "origin": self.origin,
+                "params": _jsonable(self.params),
+                "resolved_params": _jsonable(resolved) if isinstance(resolved, dict) else None,
+            },
+            "versions": versions(),
+        }
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        v = float(x)
+        return v if math.isfinite(v) else str(v)
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
+
+
+def prepare(spec: str, params: dict[str, Any], scenario: Scenario) -> Prepared:
+    """Resolve and configure the controller on the scenario's plant; InputError on bad input."""
+    try:
+        controller, origin = instantiate(spec, params)
+    except (RegistryError, ConfigError) as exc:
+        raise InputError(str(exc)) from None
+    plant = Plant(scenario)
+    try:
+        controller.configure(plant.arm_info())
+    except (ConfigError, ValueError, TypeError) as exc:
+        raise InputError(f"controller {spec!r}: {exc}") from None
+    return Prepared(scenario, plant, controller, spec, origin, dict(params))
+
+
+def geometry(plant: Plant) -> dict[str, float]:
+    l1, l2 = plant.arm_info().nominal.link_lengths
+    return {"l1": l1, "l2": l2, "payload_radius": plant.payload_radius}
+
+
+def execute(prep: Prepared, out_dir: Path | None, record: bool = True, progress: Any = None) -> tuple[SimResult, dict[str, Any]]:
+    """Simulate a prepared run; write config.json, timeseries.csv, metrics.json (and recording.rrd)."""
+    result = simulate(prep.scenario, prep.controller, plant=prep.plant, configure=False, progress=progress)
+    metrics = compute_metrics(result, prep.scenario)
+    metrics["controller"] = prep.spec
+    metrics["scenario"] = prep.scenario.data["name"]
+    metrics["suite_version"] = prep.scenario.data["suite_version"]
+    # Wall-clock numbers vary between runs; they sit apart from the (bit-reproducible) metrics.
+    metrics["timing"] = {"wall_time_s": result.wall_time, "controller_time_s": result.controller_time}
+    if out_dir is not None:
+        write_outputs(prep, result, metrics, out_dir, record)
+    return result, metrics
+
+
+def write_outputs(prep: Prepared, result: SimResult, metrics: dict[str, Any], out_dir: Path, record: bool) -> None:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    config = prep.config()
+    write_json(out_dir / "config.json", config)
+    write_timeseries_csv(out_dir / "timeseries.csv", result)
+    if record:
+        title = f"{prep.spec} on {prep.scenario.data['name']} "
+        write_run_recording(out_dir / "recording.rrd", result, geometry(prep.plant), config, title=title)
+    # metrics.json last: its presence marks a finished run (sweeps resume on it).
+    write_json(out_dir / "metrics.json", metrics)

@@ -1,0 +1,136 @@
+"""Metrics of a run: pure numpy on the logged arrays (one row per control period).
+
+Every metric is per joint (keys ``t1``, ``t2``).  Error e = q_ref - q (the study's sign), in degrees.
+Torque is the controller's command tau (N m).  ``dt`` is the control period.
+
+=============================  =========  ==========================================================
+key                            unit       definition
+=============================  =========  ==========================================================
+rms_error_deg                  deg        sqrt(mean e^2) over the whole run
+max_error_deg                  deg        max |e| over the whole run
+rms_error_deg_last_period      deg        sqrt(mean e^2) over the last period of the reference
+                                          (1 / frequency_hz; the last 1 s for a "hold" reference):
+                                          the steady-state error
+rms_error_deg_after_transient  deg        sqrt(mean e^2) for t >= transient window (default 1 s)
+max_error_deg_after_transient  deg        max |e| for t >= transient window
+ise                            rad^2 s    integral of e^2 dt (e in rad)
+iae                            rad s      integral of |e| dt
+itae                           rad s^2    integral of t |e| dt
+rms_torque                     N m        sqrt(mean tau^2)
+max_torque                     N m        max |tau|
+control_energy                 N^2 m^2 s  integral of tau^2 dt
+torque_total_variation         N m        sum |tau[k+1] - tau[k]| (chattering)
+torque_rate_rms                N m/s      sqrt(mean ((tau[k+1] - tau[k]) / dt)^2) (chattering)
+recovery_time_s                s          per payload switch: time after the switch until |e| stays
+                                          below max(2 x the pre-switch RMS error, 0.1 deg) for the
+                                          rest of the segment; null if it never does
+=============================  =========  ==========================================================
+
+Run-level keys: ``status``, ``message``, ``t_end`` (s), ``diverged_at`` (s or null),
+``supervisor_duty`` (share of control periods with the telemetry "supervisor" on, when reported).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from runner.loop import SimResult
+from runner.scenario import Scenario
+
+JOINTS = ("t1", "t2")
+TRANSIENT_S = 1.0
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x)))) if x.size else math.nan
+
+
+def _max_abs(x: np.ndarray) -> float:
+    return float(np.max(np.abs(x))) if x.size else math.nan
+
+
+def last_period_window(scenario: Scenario) -> float:
+    """Length (s) of the window of ``rms_error_deg_last_period``."""
+    ref = scenario.reference
+    return 1.0 / float(ref["frequency_hz"]) if ref["kind"] == "cosine" else 1.0
+
+
+def recovery_times(t: np.ndarray, err_deg: np.ndarray, switch_times: list[float], end: float) -> list[float | None]:
+    """Per switch: seconds until |e| stays below max(2 x pre-switch RMS, 0.1 deg) until the next switch."""
+    out: list[float | None] = []
+    bounds = [*switch_times, end]
+    for i, ts in enumerate(switch_times):
+        before = (t >= ts - 1.0) & (t < ts)
+        level = max(2.0 * _rms(err_deg[before]) if np.any(before) else 0.0, 0.1)
+        seg = (t >= ts) & (t < bounds[i + 1])
+        e = np.abs(err_deg[seg])
+        ts_seg = t[seg]
+        if e.size == 0:
+            out.append(None)
+            continue
+        above = np.nonzero(e > level)[0]
+        if above.size == 0:
+            out.append(0.0)
+        elif above[-1] == e.size - 1:
+            out.append(None)
+        else:
+            out.append(float(ts_seg[above[-1] + 1] - ts))
+    return out
+
+
+def compute_metrics(result: SimResult, scenario: Scenario, transient_s: float = TRANSIENT_S) -> dict[str, Any]:
+    """All metrics of one run as a JSON-ready dict (see the module docstring)."""
+    dt = float(scenario.control_dt)
+    t = result.t
+    e = result.qref - result.q
+    e_deg = np.degrees(e)
+    tau = result.tau
+    window = last_period_window(scenario)
+    t_stop = float(t[-1]) + dt if t.size else 0.0
+    last = t >= t_stop - window - 1e-9 if t.size else np.zeros(0, bool)
+    complete = result.status == "ok"
+    after = t >= transient_s
+    switches = [float(ts) for ts, _ in scenario.payload["schedule"] if ts > 0.0 and ts < t_stop]
+    out: dict[str, Any] = {
+        "status": result.status,
+        "message": result.message,
+        "t_end": float(result.t_end),
+        "diverged_at": float(result.t_end) if result.status == "diverged" else None,
+        "rows": int(t.size),
+    }
+    for j, name in enumerate(JOINTS):
+        ej, edj, tj = e[:, j], e_deg[:, j], tau[:, j]
+        dtau = np.diff(tj)
+        out[name] = {
+            "rms_error_deg": _rms(edj),
+            "max_error_deg": _max_abs(edj),
+            "rms_error_deg_last_period": _rms(edj[last]) if complete else math.nan,
+            "rms_error_deg_after_transient": _rms(edj[after]),
+            "max_error_deg_after_transient": _max_abs(edj[after]),
+            "ise": float(np.sum(ej * ej) * dt),
+            "iae": float(np.sum(np.abs(ej)) * dt),
+            "itae": float(np.sum(t * np.abs(ej)) * dt),
+            "rms_torque": _rms(tj),
+            "max_torque": _max_abs(tj),
+            "control_energy": float(np.sum(tj * tj) * dt),
+            "torque_total_variation": float(np.sum(np.abs(dtau))),
+            "torque_rate_rms": _rms(dtau / dt),
+            "recovery_time_s": recovery_times(t, edj, switches, t_stop),
+        }
+    sup = result.telemetry.get("supervisor")
+    out["supervisor_duty"] = float(np.mean(sup > 0.5)) if sup is not None and sup.size else None
+    return _json_clean(out)
+
+
+def _json_clean(x: Any) -> Any:
+    """NaN and inf to None (JSON has neither)."""
+    if isinstance(x, dict):
+        return {k: _json_clean(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_json_clean(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x

@@ -1,0 +1,202 @@
+"""The simulated TT-3000: MuJoCo model and data, friction, payload, disturbance, callbacks.
+
+Friction (eq. 4.2's asymmetric law, per joint, torque the motor must overcome)::
+
+    F(qd) = f_v+ qd + f_c+   (qd > 0)        F(qd) = f_v- qd + f_c-   (qd < 0)
+
+is split into parts MuJoCo integrates robustly:
+
+* symmetric viscous b = (f_v- + f_v+)/2 as joint ``damping`` (implicit in every integrator);
+* symmetric Coulomb c = (f_c+ - f_c-)/2 as ``frictionloss``: a constraint, so a joint at rest stays
+  at rest under any torque inside the stiction window (real stiction);
+* the remainder, added in the passive callback at every physics step:
+  -(d |qd| + o) with d = (f_v+ - f_v-)/2 and o = (f_c+ + f_c-)/2.  The constant o also shifts the
+  stiction window to exactly [f_c-, f_c+], the break-away torques of the identified law.
+
+The MJCF carries both the symmetric parts (so the file alone is a usable model) and the full law
+(custom numerics ``friction_t1``, ``friction_t2``); the plant checks that they agree.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+import models
+from controllers.base import ArmInfo, FrictionLaw, NominalModel
+from runner.scenario import Scenario
+
+JOINTS = models.JOINTS
+
+
+class PlantError(RuntimeError):
+    """The model file is inconsistent (for example its damping disagrees with its friction table)."""
+
+
+def load_model() -> mujoco.MjModel:
+    """The MJCF model as shipped (no scenario applied)."""
+    return mujoco.MjModel.from_xml_path(str(models.MODEL_PATH))
+
+
+def _numeric(m: mujoco.MjModel, name: str) -> np.ndarray:
+    nid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_NUMERIC, name)
+    if nid < 0:
+        raise PlantError(f"model {models.MODEL_PATH}: custom numeric '{name}' is missing")
+    adr, size = m.numeric_adr[nid], m.numeric_size[nid]
+    return np.array(m.numeric_data[adr : adr + size], dtype=float)
+
+
+def model_friction(m: mujoco.MjModel) -> FrictionLaw:
+    """The friction law written in the model's custom numerics (f_v-, f_v+, f_c-, f_c+ per joint)."""
+    rows = np.array([_numeric(m, f"friction_{j}") for j in JOINTS])
+    return FrictionLaw(rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3])
+
+
+def nominal_model(m: mujoco.MjModel | None = None) -> NominalModel:
+    """The designer's knowledge: eq. 4.2 with its identified friction and the arm's link lengths."""
+    m = load_model() if m is None else m
+    fr = np.array([models.EQ42_FRICTION[j] for j in JOINTS])
+    l1, l2 = _numeric(m, "link_lengths")
+    return NominalModel(
+        a1=models.EQ42["a1"],
+        a2=models.EQ42["a2"],
+        a3=models.EQ42["a3"],
+        a4=models.EQ42["a2"],
+        friction=FrictionLaw(fr[:, 0], fr[:, 1], fr[:, 2], fr[:, 3]),
+        link_lengths=(float(l1), float(l2)),
+    )
+
+
+class Plant:
+    """MjModel/MjData of the arm with a scenario applied: step, integrator, friction, mismatch, payload."""
+
+    def __init__(self, scenario: Scenario, model: mujoco.MjModel | None = None) -> None:
+        self.scenario = scenario
+        m = load_model() if model is None else model
+        self.model = m
+        m.opt.timestep = scenario.sim_dt
+        m.opt.integrator = int(mujoco.mjtIntegrator.__members__[f"mjINT_{scenario.integrator.upper()}"])
+        self.joint_ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in JOINTS]
+        self.dof = np.array([m.jnt_dofadr[j] for j in self.joint_ids])
+        self.payload_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "payload")
+        self.tool_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tool")
+        self.link_ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in ("link1", "link2")]
+
+        law = model_friction(m)
+        self._check_symmetric_parts(law)
+        self.friction = law.scaled(scenario.plant["friction_scale"])
+        fr = self.friction
+        m.dof_damping[self.dof] = 0.5 * (fr.fv_minus + fr.fv_plus)
+        m.dof_frictionloss[self.dof] = 0.5 * (fr.fc_plus - fr.fc_minus)
+        # Remainder applied in the passive callback, as plain floats (hot path).
+        d_v = 0.5 * (fr.fv_plus - fr.fv_minus)
+        off = 0.5 * (fr.fc_plus + fr.fc_minus)
+        self._dv = (float(d_v[0]), float(d_v[1]))
+        self._off = (float(off[0]), float(off[1]))
+        self._d0, self._d1 = int(self.dof[0]), int(self.dof[1])
+
+        self._apply_mismatch()
+        self.data = mujoco.MjData(m)
+        mujoco.mj_setConst(m, self.data)
+
+        pay = scenario.payload
+        self.payload_radius = float(pay["radius"])
+        self.payload_offset = np.array(pay["offset"], dtype=float)
+        self.payload_mass = 0.0
+        self.set_payload(pay["schedule"][0][1] if pay["schedule"][0][0] <= 0.0 else 0.0)
+
+        dist = scenario.disturbance
+        self._dist_amp = (float(dist["amplitude"][0]), float(dist["amplitude"][1]))
+        self._dist_w = 2.0 * math.pi * float(dist["frequency_hz"])
+        self._dist_phase = math.radians(float(dist["phase_deg"]))
+
+    # -- set-up -------------------------------------------------------------------------------
+
+    def _check_symmetric_parts(self, law: FrictionLaw) -> None:
+        m = self.model
+        damping = 0.5 * (law.fv_minus + law.fv_plus)
+        loss = 0.5 * (law.fc_plus - law.fc_minus)
+        if not (np.allclose(m.dof_damping[self.dof], damping, rtol=1e-5) and np.allclose(m.dof_frictionloss[self.dof], loss, rtol=1e-5)):
+            raise PlantError(
+                f"model {models.MODEL_PATH}: joint damping {m.dof_damping[self.dof]} / frictionloss "
+                f"{m.dof_frictionloss[self.dof]} disagree with the friction table (expected {damping} / {loss}); "
+                "edit both together"
+            )
+
+    def _apply_mismatch(self) -> None:
+        """Scale the true inertial parameters (scenario [plant]); nominal knowledge is unchanged."""
+        m, p = self.model, self.scenario.plant
+        b1, b2 = self.link_ids
+        m.body_inertia[b1] *= p["link1_inertia_scale"]
+        m.body_mass[b2] *= p["link2_mass_scale"]
+        m.body_inertia[b2] *= p["link2_mass_scale"]
+        m.body_ipos[b2] *= p["link2_com_scale"]
+        m.dof_armature[self.dof] *= p["armature_scale"]
+
+    # -- run-time -----------------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """State to the scenario's q0, qd0 at t = 0 and the payload to its value at t = 0."""
+        d = self.data
+        mujoco.mj_resetData(self.model, d)
+        sched = self.scenario.payload["schedule"]
+        self.set_payload(sched[0][1] if sched[0][0] <= 0.0 else 0.0)
+        d.qpos[self.dof] = self.scenario.q0
+        d.qvel[self.dof] = self.scenario.qd0
+        mujoco.mj_forward(self.model, d)
+
+    def set_payload(self, mass: float) -> None:
+        """Payload mass (kg): a solid sphere at the scenario's offset from the tool site.
+
+        Takes effect at the next step (M and bias forces); mj_setConst refreshes the derived
+        constants (subtree mass, constraint inverse weights) and the integration state is restored
+        around it (it would reset qpos to qpos0).
+        """
+        m, d = self.model, self.data
+        mass = float(mass)
+        i = 0.4 * mass * self.payload_radius**2
+        m.body_mass[self.payload_id] = mass
+        m.body_inertia[self.payload_id] = (i, i, i)
+        m.body_ipos[self.payload_id] = self.payload_offset
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mujoco.mj_stateSize(m, spec))
+        mujoco.mj_getState(m, d, state, spec)
+        mujoco.mj_setConst(m, d)
+        mujoco.mj_setState(m, d, state, spec)
+        self.payload_mass = mass
+
+    def passive(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
+        """mjcb_passive: the asymmetric remainder of the friction law, added to qfrc_passive."""
+        d0, d1 = self._d0, self._d1
+        v0, v1 = d.qvel[d0], d.qvel[d1]
+        d.qfrc_passive[d0] -= self._dv[0] * abs(v0) + self._off[0]
+        d.qfrc_passive[d1] -= self._dv[1] * abs(v1) + self._off[1]
+
+    def disturbance(self, t: float) -> tuple[float, float]:
+        """tau_d(t) = amplitude sin(2 pi f t + phase), N m per joint."""
+        s = math.sin(self._dist_w * t + self._dist_phase)
+        return self._dist_amp[0] * s, self._dist_amp[1] * s
+
+    def arm_info(self) -> ArmInfo:
+        """What a designer knows: joints, rates, limits, ranges and the nominal (eq. 4.2) model."""
+        m, sc = self.model, self.scenario
+        rating = float(_numeric(m, "payload_rating")[0])
+        return ArmInfo(
+            joint_names=JOINTS,
+            control_dt=sc.control_dt,
+            torque_limit=np.array(sc.limits["torque"], dtype=float),
+            q_range=np.array([m.jnt_range[j] for j in self.joint_ids], dtype=float),
+            qd_max=np.full(len(JOINTS), 2.0 * math.pi),
+            nominal=nominal_model(m),
+            payload_rating=rating,
+        )
+
+    # -- truth, for tests and reports (never given to controllers) ------------------------------
+
+    def mass_matrix(self) -> np.ndarray:
+        """The true M at the current state (mj_fullM, includes armature), (2, 2) kg m^2."""
+        M = np.zeros((self.model.nv, self.model.nv))
+        mujoco.mj_fullM(self.model, self.data, M)
+        return M[np.ix_(self.dof, self.dof)]

@@ -25,8 +25,8 @@
   </custom>
 
   <default>
-    <!-- Stiff frictionloss constraint: real stiction (creep < 2e-3 rad/s under torques below the
-         Coulomb level); the time constant stays above 2 sim_dt for sim_dt <= 1 ms. -->
+    <!-- Stiff frictionloss constraint: real stiction (drift < 2e-4 rad in 1 s at 95 % of the
+         break-away torque); the time constant stays above 2 sim_dt for sim_dt <= 1 ms. -->
     <joint type="hinge" axis="0 0 1" limited="true" solreffriction="0.002 1" solimpfriction="0.999 0.999 0.001"/>
     <geom contype="0" conaffinity="0" group="1"/>
     <default class="t1">

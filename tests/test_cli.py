@@ -1,0 +1,162 @@
+"""The command line: outputs of a run, exit codes, bad input (exit 2, message naming the key, nothing written)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from runner.cli import main
+from runner.recording import read_timeseries_csv
+from runner.scenario import ScenarioError, load_scenario, parse_overrides
+
+REQUIRED_COLUMNS = ["t", "q_t1", "q_t2", "qd_t1", "qd_t2", "qref_t1", "qref_t2", "tau_t1", "tau_t2", "payload_mass"]
+REQUIRED_METRICS = ["rms_error_deg", "max_error_deg", "rms_error_deg_last_period", "rms_torque", "max_torque"]
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "runner", *args], capture_output=True, text=True, timeout=300)
+
+
+def test_run_writes_all_outputs(tmp_path):
+    out = tmp_path / "run"
+    code = main(["run", "--controller", "pd", "--scenario", "paper", "--set", "duration=1.5", "--out", str(out)])
+    assert code == 0
+    assert {p.name for p in out.iterdir()} == {"config.json", "timeseries.csv", "metrics.json", "recording.rrd"}
+    ts = read_timeseries_csv(out / "timeseries.csv")
+    assert all(c in ts for c in REQUIRED_COLUMNS)
+    assert ts["t"].size == 1500
+    np.testing.assert_allclose(ts["qref_t2"], np.radians(45.0) * (1 - np.cos(2 * np.pi * ts["t"])), atol=1e-12)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "ok"
+    for j in ("t1", "t2"):
+        assert all(isinstance(metrics[j][k], float) for k in REQUIRED_METRICS)
+        # independent recomputation from the CSV
+        e = np.degrees(ts[f"qref_{j}"] - ts[f"q_{j}"])
+        assert metrics[j]["rms_error_deg"] == pytest.approx(np.sqrt(np.mean(e**2)), rel=1e-12)
+        assert metrics[j]["max_torque"] == pytest.approx(np.max(np.abs(ts[f"tau_{j}"])), rel=1e-12)
+        last = ts["t"] >= 0.5 - 1e-9
+        assert metrics[j]["rms_error_deg_last_period"] == pytest.approx(np.sqrt(np.mean(e[last] ** 2)), rel=1e-12)
+    config = json.loads((out / "config.json").read_text())
+    assert config["scenario"]["duration"] == 1.5
+    assert config["controller"]["spec"] == "pd" and config["controller"]["resolved_params"]["kp"] == 1500.0
+    assert set(config["versions"]) >= {"tt3000-bench", "mujoco", "rerun-sdk"}
+
+
+def test_no_record_and_params(tmp_path):
+    out = tmp_path / "r"
+    code = main(["run", "--controller", "computed_torque", "--param", "kp=400", "--param", "friction=desired",
+                 "--scenario", "paper", "--set", "duration=0.5", "--set", "disturbance.amplitude=[0.0, 0.0]",
+                 "--out", str(out), "--no-record"])
+    assert code == 0
+    assert not (out / "recording.rrd").exists()
+    config = json.loads((out / "config.json").read_text())
+    assert config["controller"]["resolved_params"]["kp"] == 400.0
+    assert config["controller"]["resolved_params"]["friction"] == "desired"
+
+
+def test_python_m_runner_is_the_same_program(tmp_path):
+    r = run_cli("list")
+    assert r.returncode == 0 and "pd" in r.stdout and "computed_torque" in r.stdout and "paper" in r.stdout
+
+
+def test_diverged_run_exits_1_and_keeps_partial_data(tmp_path, monkeypatch):
+    out = tmp_path / "div"
+    code = main(["run", "--controller", "pd", "--param", "kd=400", "--scenario", "paper", "--set", "duration=1.0",
+                 "--out", str(out), "--no-record"])
+    assert code == 1
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "diverged" and metrics["diverged_at"] < 1.0
+    ts = read_timeseries_csv(out / "timeseries.csv")
+    assert 0 < ts["t"].size < 1000
+
+
+BAD_SCENARIOS = [
+    ("duration = -1.0\n", "duration"),
+    ("duraton = 1.0\n", "duraton"),
+    ("seed = 1.5\n", "seed"),
+    ("control_dt = 0.0007\n", "control_dt"),
+    ("sim_dt = \"fast\"\n", "sim_dt"),
+    ("integrator = \"Verlet\"\n", "integrator"),
+    ("[payload]\nschedule = [[0.0, 0.0], [1.0, -2.0]]\n", "payload.schedule"),
+    ("[payload]\nschedule = [[0.0, 0.0], [1.0]]\n", "payload.schedule"),
+    ("[payload]\nmass = 2.0\n", "payload.mass"),
+    ("[reference]\nkind = \"sine\"\n", "reference.kind"),
+    ("q0 = [0.5]\n", "q0"),
+    ("[disturbance]\namplitude = \"big\"\n", "disturbance.amplitude"),
+    ("[noise]\nq_std = [-1.0, 0.0]\n", "noise.q_std"),
+    ("duration = [\n", "not valid TOML"),
+]
+
+
+@pytest.mark.parametrize("text, key", BAD_SCENARIOS)
+def test_bad_scenario_file_exit_2_names_key_writes_nothing(tmp_path, text, key, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    out = tmp_path / "out"
+    code = main(["run", "--controller", "pd", "--scenario", str(path), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert key in err and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_bad_input_from_a_real_process_has_no_traceback(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text("[payload]\nschedule = [[0.0, -1.0]]\n")
+    r = run_cli("run", "--controller", "pd", "--scenario", str(path), "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and "payload.schedule" in r.stderr and "masses must be >= 0" in r.stderr
+    assert "Traceback" not in r.stderr and not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["--set", "durations=2"], "durations"),
+        (["--set", "payload.mass=2"], "payload.mass"),
+        (["--set", "duration"], "KEY=VALUE"),
+        (["--param", "kq=2"], "kq"),
+        (["--param", "kp=[1, 2, 3]"], "kp"),
+        (["--param", "kp=-5"], "kp"),
+    ],
+)
+def test_bad_overrides_and_params_exit_2(tmp_path, capsys, args, fragment):
+    out = tmp_path / "o"
+    code = main(["run", "--controller", "pd", "--scenario", "paper", *args, "--out", str(out)])
+    assert code == 2 and fragment in capsys.readouterr().err and not out.exists()
+
+
+def test_unknown_controller_and_scenario_exit_2(tmp_path, capsys):
+    assert main(["run", "--controller", "nope", "--scenario", "paper", "--out", str(tmp_path / "a")]) == 2
+    assert "unknown controller 'nope'" in capsys.readouterr().err
+    assert main(["run", "--controller", "pd", "--scenario", "nope", "--out", str(tmp_path / "a")]) == 2
+    assert "nope" in capsys.readouterr().err
+    assert main(["run", "--scenario", "paper", "--out", str(tmp_path / "a")]) == 2
+    assert not (tmp_path / "a").exists()
+
+
+def test_set_parses_toml_values():
+    ov = parse_overrides(["payload.schedule=[[0,0],[1,2.0]]", "integrator=RK4", "duration=2", 'name="x y"'])
+    assert ov == {"payload.schedule": [[0, 0], [1, 2.0]], "integrator": "RK4", "duration": 2, "name": "x y"}
+    sc = load_scenario("paper", ov)
+    assert sc.payload["schedule"] == [[0.0, 0.0], [1.0, 2.0]] and sc.integrator == "RK4" and sc.duration == 2.0
+
+
+def test_paper_scenario_is_the_study_and_says_its_assumption():
+    sc = load_scenario("paper")
+    assert sc.duration == 10.0 and sc.q0 == [0.5, 1.0] and sc.qd0 == [0.0, 0.0]
+    assert sc.reference == {"kind": "cosine", "amplitude_deg": [30.0, 45.0], "frequency_hz": 1.0}
+    assert sc.disturbance["amplitude"] == [100.0, 100.0] and sc.disturbance["frequency_hz"] == 1.0
+    assert sc.payload["schedule"] == [[0.0, 0.0], [2.0, 2.0], [4.5, 0.0], [6.0, 2.0], [8.5, 0.0]]
+    from runner.scenario import builtin_dir
+
+    text = (builtin_dir() / "paper.toml").read_text()
+    assert "ASSUMPTION" in text and "Figure 4.2" in text
+
+
+def test_scenario_error_type():
+    with pytest.raises(ScenarioError, match="key 'payload.offset'"):
+        load_scenario("paper", {"payload.offset": [0.0, 0.0]})

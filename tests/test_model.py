@@ -1,0 +1,209 @@
+"""The MJCF model against independent computations: eq. 4.2, the fit's closed form, point masses."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+import models
+from models import fit_inertia
+from runner.plant import Plant, load_model
+from runner.scenario import load_scenario
+
+Q2_RANGE_DEG = 145.0
+
+
+def full_m(m: mujoco.MjModel, d: mujoco.MjData, q) -> np.ndarray:
+    d.qpos[:] = q
+    d.qvel[:] = 0.0
+    mujoco.mj_forward(m, d)
+    out = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, out)
+    return out
+
+
+def eq42(q2: float) -> np.ndarray:
+    a1, a2, a3 = models.EQ42["a1"], models.EQ42["a2"], models.EQ42["a3"]
+    c = math.cos(q2)
+    return np.array([[a1 + 2 * a3 * c, a2 + a3 * c], [a2 + a3 * c, a2]])
+
+
+@pytest.fixture(scope="module")
+def md():
+    m = load_model()
+    return m, mujoco.MjData(m)
+
+
+@pytest.fixture(scope="module")
+def fitted():
+    return fit_inertia.fit()
+
+
+def test_model_names_and_structure(md):
+    m, _ = md
+    assert m.nq == m.nv == 2 and m.nu == 2
+    for j in ("t1", "t2"):
+        jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)
+        assert jid >= 0 and m.jnt_type[jid] == mujoco.mjtJoint.mjJNT_HINGE
+        np.testing.assert_allclose(m.jnt_axis[jid], [0, 0, 1])  # vertical axes
+        assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, j) >= 0
+    assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tool") >= 0
+    pid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "payload")
+    assert pid >= 0 and m.body_mass[pid] == 0.0
+    t2 = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "t2")
+    assert math.degrees(m.jnt_range[t2][1]) >= Q2_RANGE_DEG
+
+
+def test_model_found_from_installed_package():
+    assert models.MODEL_PATH.is_file()
+    assert (models.MODEL_DIR / "README.md").is_file()
+
+
+def test_no_gravity_torque(md):
+    m, d = md
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        d.qpos[:] = rng.uniform(-2.5, 2.5, 2)
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(m, d)
+        np.testing.assert_allclose(d.qfrc_bias, 0.0, atol=1e-12)
+
+
+def test_mass_matrix_matches_fit_closed_form(md, fitted):
+    """mj_fullM equals the fitted closed form (b1 + 2 b3 c, b2 + b3 c, b2 + J2) everywhere."""
+    m, d = md
+    for q2 in np.radians(np.linspace(-Q2_RANGE_DEG, Q2_RANGE_DEG, 59)):
+        M = full_m(m, d, [0.3, q2])
+        c = math.cos(q2)
+        expected = np.array([[fitted.b1 + 2 * fitted.b3 * c, fitted.b2 + fitted.b3 * c],
+                             [fitted.b2 + fitted.b3 * c, fitted.b2 + fitted.j2]])
+        np.testing.assert_allclose(M, expected, atol=2e-5)
+
+
+def test_mass_matrix_close_to_eq42_and_well_conditioned(md):
+    """Over the T2 range: lambda_min >= 0.01 kg m^2 and every entry within 0.12 kg m^2 of eq. 4.2."""
+    m, d = md
+    t2 = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "t2")
+    lo, hi = m.jnt_range[t2]
+    worst_dev, worst_eig = 0.0, np.inf
+    for q1 in (-1.0, 0.0, 2.0):
+        for q2 in np.linspace(lo, hi, 291):
+            M = full_m(m, d, [q1, q2])
+            worst_dev = max(worst_dev, float(np.max(np.abs(M - eq42(q2)))))
+            worst_eig = min(worst_eig, float(np.linalg.eigvalsh(M)[0]))
+    assert worst_eig >= 0.01
+    assert worst_dev <= 0.12
+
+
+def test_eq42_itself_is_not_physical():
+    """The reason for the fit: eq. 4.2's M has a negative eigenvalue near q2 = 0."""
+    assert np.linalg.eigvalsh(eq42(0.0))[0] < 0.0
+    assert np.linalg.det(eq42(math.radians(25.0))) < 0.0 < np.linalg.det(eq42(math.radians(26.0)))
+
+
+def test_fit_is_reproducible_and_satisfies_its_constraints(fitted):
+    q2 = np.linspace(-np.pi, np.pi, 2001)
+    lam = fit_inertia.min_eigenvalue(fitted.b1, fitted.b2, fitted.b3, fitted.j2, q2)
+    assert lam.min() >= fit_inertia.LAMBDA_MIN - 1e-6
+    assert fitted.b3**2 <= fit_inertia.RHO_MAX * fitted.b2 * (fitted.b1 - fitted.b2) * (1 + 1e-6)
+    # the realisation: positive link inertias and the lumped parameters recovered
+    assert fitted.i1 > 0 and fitted.i2 > 0 and fitted.m2 > 0 and 0 < fitted.lc2 < fit_inertia.L2
+    l1 = fit_inertia.L1
+    np.testing.assert_allclose(fitted.m2 * l1 * fitted.lc2, fitted.b3, rtol=1e-12)
+    np.testing.assert_allclose(fitted.i2 + fitted.m2 * fitted.lc2**2, fitted.b2, rtol=1e-12)
+    np.testing.assert_allclose(fitted.i1 + fitted.m2 * l1**2 + fitted.b2, fitted.b1, rtol=1e-12)
+
+
+def test_bias_matches_eq42_form_with_fitted_a3(md, fitted):
+    """qfrc_bias equals eq. 4.2's h with a3 replaced by the fitted b3, at random states."""
+    m, d = md
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        q = rng.uniform(-2.5, 2.5, 2)
+        qd = rng.uniform(-6, 6, 2)
+        d.qpos[:] = q
+        d.qvel[:] = qd
+        mujoco.mj_forward(m, d)
+        s = math.sin(q[1])
+        h = np.array([-fitted.b3 * (2 * qd[0] * qd[1] + qd[1] ** 2) * s, fitted.b3 * qd[0] ** 2 * s])
+        np.testing.assert_allclose(d.qfrc_bias, h, atol=1e-4 * (1 + np.abs(h).max()))
+
+
+@pytest.mark.parametrize("offset", [(0.0, 0.0, 0.0), (0.03, -0.02, 0.05)])
+def test_payload_changes_m_as_point_mass_plus_sphere(offset):
+    """M(payload) - M(0) against the rigid-body formula of a sphere at the load centre."""
+    sc = load_scenario("paper", {"payload.offset": list(offset), "payload.schedule": [[0.0, 0.0]]})
+    plant = Plant(sc)
+    m, d = plant.model, plant.data
+    l1, l2 = plant.arm_info().nominal.link_lengths
+    r = plant.payload_radius
+    mass = 2.0
+    for q2 in (-2.0, -0.3, 0.0, 0.7, 2.4):
+        plant.set_payload(0.0)
+        M0 = full_m(m, d, [0.4, q2])
+        plant.set_payload(mass)
+        M1 = full_m(m, d, [0.4, q2])
+        px, py = l2 + offset[0], offset[1]
+        c, s = math.cos(q2), math.sin(q2)
+        ip = 0.4 * mass * r * r
+        rho2 = px * px + py * py
+        cross = l1 * (px * c - py * s)
+        dM = np.array([[ip + mass * (l1 * l1 + rho2 + 2 * cross), ip + mass * (rho2 + cross)],
+                       [ip + mass * (rho2 + cross), ip + mass * rho2]])
+        np.testing.assert_allclose(M1 - M0, dM, atol=1e-9)
+
+
+def test_payload_point_mass_matches_nominal_model_formula():
+    """NominalModel.with_payload adds m (l1^2 + l2^2), m l2^2, m l1 l2 (PAPER.md)."""
+    plant = Plant(load_scenario("paper"))
+    nom = plant.arm_info().nominal
+    l1, l2 = nom.link_lengths
+    heavy = nom.with_payload(2.0)
+    assert heavy.a1 - nom.a1 == pytest.approx(2.0 * (l1**2 + l2**2))
+    assert heavy.a2 - nom.a2 == pytest.approx(2.0 * l2**2)
+    assert heavy.a3 - nom.a3 == pytest.approx(2.0 * l1 * l2)
+    assert heavy.a4 - nom.a4 == pytest.approx(2.0 * l2**2)
+
+
+def test_payload_switch_takes_effect_on_the_next_step():
+    sc = load_scenario("paper", {"payload.schedule": [[0.0, 0.0]]})
+    plant = Plant(sc)
+    plant.reset()
+    m, d = plant.model, plant.data
+    mujoco.mj_step(m, d)
+    before = plant.mass_matrix().copy()
+    plant.set_payload(2.0)
+    q_saved = d.qpos.copy()
+    mujoco.mj_step(m, d)  # M of this step is computed at q_saved with the new mass
+    np.testing.assert_array_equal(plant.data.qpos.shape, q_saved.shape)
+    after = plant.mass_matrix()
+    M_check = np.zeros((2, 2))
+    d2 = mujoco.MjData(m)
+    d2.qpos[:] = d.qpos
+    mujoco.mj_forward(m, d2)
+    mujoco.mj_fullM(m, d2, M_check)
+    np.testing.assert_allclose(after, M_check, atol=1e-12)
+    assert after[1, 1] - before[1, 1] > 0.1  # 2 kg at 0.3 m: +0.18 kg m^2 on M22
+
+
+def test_set_payload_keeps_the_state():
+    plant = Plant(load_scenario("paper"))
+    plant.reset()
+    mujoco.mj_step(plant.model, plant.data, nstep=10)
+    q, qd, t = plant.data.qpos.copy(), plant.data.qvel.copy(), plant.data.time
+    plant.set_payload(1.5)
+    np.testing.assert_array_equal(plant.data.qpos, q)
+    np.testing.assert_array_equal(plant.data.qvel, qd)
+    assert plant.data.time == t
+
+
+def test_model_steps_without_warnings(constant_torque):
+    """menagerie's lesson: step the model through its range and fail on any MuJoCo warning."""
+    from runner.loop import simulate
+
+    sc = load_scenario("paper", {"duration": 2.0})
+    res = simulate(sc, constant_torque([20.0, -8.0]))
+    assert res.status == "ok", res.message

@@ -6,7 +6,9 @@ with M_hat, h_hat and F_hat from ArmInfo's nominal model: eq. 4.2 and its identi
 default evaluated at the measured velocity.  Eq. 4.2's M_hat is indefinite for |q2| < 25.4 deg
 (PAPER.md, erratum 1): this baseline shows what that imperfect knowledge costs.  The gains are in
 acceleration space, so they scale with the inertia.  ``payload`` (kg) adds an assumed point mass at
-the tool flange to the nominal model (a designer who knows the load); default 0.
+the tool flange to the nominal model (a designer who knows the load); default 0.  ``min_eig``
+(kg m^2) raises M_hat's eigenvalues to a floor, the repair a designer who notices erratum 1 would
+make; default 0 keeps eq. 4.2 as printed.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ class ComputedTorque(ControllerBase):
         "friction": Param("measured", "friction compensation at the 'measured' or 'desired' velocity, or 'none'",
                           kind="str", choices=("measured", "desired", "none")),
         "payload": Param(0.0, "assumed payload at the flange in the nominal model, kg", low=0.0),
+        "min_eig": Param(0.0, "eigenvalue floor applied to M_hat, kg m^2 (0: eq. 4.2 as printed)", low=0.0),
     }
 
     def __init__(self, **params: Any) -> None:
@@ -46,7 +49,10 @@ class ComputedTorque(ControllerBase):
         e = ref.q_m - state.q
         e_dot = ref.qd_m - state.qd
         v = ref.qdd_m + self.kv * e_dot + self.kp * e
-        tau = self.model.mass_matrix(state.q) @ v + self.model.bias(state.q, state.qd)
+        M = self.model.mass_matrix(state.q)
+        if self.p["min_eig"] > 0.0:
+            M = _eigen_floor(M, self.p["min_eig"])
+        tau = M @ v + self.model.bias(state.q, state.qd)
         mode = self.p["friction"]
         if mode == "measured":
             tau = tau + self.model.friction.torque(state.qd)
@@ -57,3 +63,11 @@ class ComputedTorque(ControllerBase):
 
     def telemetry(self) -> dict[str, Any]:
         return {}
+
+
+def _eigen_floor(M: np.ndarray, floor: float) -> np.ndarray:
+    """The symmetric 2x2 M with its eigenvalues raised to at least floor (same eigenvectors)."""
+    w, V = np.linalg.eigh(M)
+    if w[0] >= floor:
+        return M
+    return (V * np.maximum(w, floor)) @ V.T

@@ -1,0 +1,329 @@
+"""Slotine and Li's adaptive controller for the two revolute axes of the TT-3000.
+
+Control law (Slotine and Li 1987; PAPER.md, "Slotine and Li"), with e = q - q_m:
+
+    s      = e_dot + Lambda e                       (2,) rad/s
+    qr_dot = qd_m - Lambda e,   qr_dd = qdd_m - Lambda e_dot
+    tau    = Y(q, qd, qr_dot, qr_dd) a_hat - K_D s  (2,) N m
+    a_hat_dot = -Gamma Y^T s                         (12,)
+
+Lambda, K_D are diagonal (one or one per joint), Gamma is diagonal with one gain per parameter.
+
+Parameter vector (12), chosen so that the plant has an exact one (``PARAM_NAMES``):
+
+    a = [b1, b2, b3, b4,
+         fv_plus_t1, fv_minus_t1, fc_plus_t1, fc_minus_t1,
+         fv_plus_t2, fv_minus_t2, fc_plus_t2, fc_minus_t2]
+
+Inertia: M11 = b1 + 2 b3 cos q2, M12 = b2 + b3 cos q2, M22 = b4 (kg m^2).  M22 has its own parameter
+because the fitted plant carries rotor inertia (armature) on T2, which adds to M22 alone; eq. 4.2 has
+b4 = b2.  A payload at the flange adds to all four.  No gravity (vertical axes).  The Coriolis matrix is
+the Christoffel one, C = b3 sin q2 [[-qd2, -(qd1 + qd2)], [qd1, 0]], so M_dot - 2 C is skew and
+Y(q, qd, qr_dot, qr_dd) a = M qr_dd + C(q, qd) qr_dot + F(qd).
+
+Friction: eq. 4.2's asymmetric law per joint, F_i = fv+ qd (qd > 0) or fv- qd (qd < 0), plus fc+ (qd > 0)
+or fc- (qd < 0); columns [qd 1(qd>0), qd 1(qd<0), 1(qd>0), 1(qd<0)] evaluated at the *measured* qd.
+Then the closed loop is exactly M s_dot + (C + K_D) s = Y a_tilde (a_tilde = a_hat - a) whenever the
+plant follows the law, and V = s^T M s / 2 + a_tilde^T Gamma^-1 a_tilde / 2 has V_dot = -s^T K_D s.
+
+Initial estimate ``a0``: "nominal" (default) takes ArmInfo.nominal (eq. 4.2: b1 = a1, b2 = a2, b3 = a3,
+b4 = a4, and its friction table); "zero" starts from nothing.
+
+Default gains and how they were chosen
+--------------------------------------
+Lambda = 20 1/s and K_D = (28, 5) N m s/rad match the closed-loop bandwidth of the IAFC
+(e'' + 45 e' + 500 e = 0, poles -20 and -25).  With a perfect model the Slotine-Li error poles are
+-Lambda (e_dot = -Lambda e + s) and the eigenvalues of M^-1 K_D (M s_dot = -K_D s, up to the
+skew C term), about K_D,i / M_ii.  So Lambda = 20 and K_D,i = 25 M_ii of the nominal model at the middle
+of the working range (q2 = 45 deg: M11 = 0.653 + 0.670 cos 45 deg = 1.127, M22 = 0.204), rounded.
+K_D acts in torque space, so its sampled-data limit is set by the *smallest* inertia: a ZOH loop of
+s_dot = -M^-1 K_D s at period dt needs dt * lambda_max(M^-1 K_D) < 2.  The crude bound
+K_D,max dt / lambda_min(M) = 28e-3 / 0.03 = 0.93 (lambda_min(M) = 0.03 kg m^2, the documented
+smallest eigenvalue of the fitted plant; eq. 4.2 itself is indefinite and gives no bound) is already
+below 2; the exact figure for the coupled arm on the paper's path (q2 in [0, 90] deg) is
+dt * lambda_max(M^-1 K_D) <= 0.28, because the stiff direction of M is mostly T2, where K_D is small.
+Because K_D is diagonal and M is strongly coupled near q2 = 0, the s modes are not all at 25 1/s:
+on that path they span about 11-18 1/s (slow) and 67-280 1/s (fast).
+
+Gamma is per parameter because the parameters span two orders of magnitude (inertia ~0.2-0.7 kg m^2,
+friction ~4-11) and so do their regressor columns (qr_dd ~ 20 rad/s^2 against 1 for a Coulomb
+column).  Groups: ``gamma_inertia`` (b1..b4, one or four numbers), ``gamma_viscous`` (fv+, fv- of
+each joint), ``gamma_coulomb`` (fc+, fc- of each joint).  Defaults (3, 30, 10) were tuned on the
+`paper` scenario (metrics only, never the simulator's parameters) over a grid of
+gamma_inertia in [0.01, 3], gamma_viscous in [1, 100], gamma_coulomb in [3, 30]: the last-period error
+is flat (0.02-0.05 deg) over a wide region around them; see the README section for the numbers.
+
+Integration at the control period
+---------------------------------
+The law is integrated once per ``update`` from the sampled q, qd and reference, in the order
+
+    a_hat[k+1] = P( a_hat[k] - dt Gamma Y[k]^T s[k] )    (P: the box projection, below)
+    tau[k]     = Y[k] a_hat[k+1] - K_D s[k]              (held by the runner until k+1)
+
+Y and s are held constant over the period (they are sampled), so the first line is the exact
+integral of the law over one hold interval: forward Euler on the sampled signals.  Using the *new*
+estimate in tau makes the pair (s, a_tilde) a symplectic-Euler discretisation of the continuous
+oscillator M s_dot = -K_D s + Y a_tilde, a_tilde_dot = -Gamma Y^T s: in the one-step change of V the
+cross terms s^T Y a_tilde cancel exactly and what is left is
+
+    dV = -dt s^T K_D s - dt^2 |Y^T s|^2_Gamma / 2 + dt^2 |M^-1 (-K_D s + Y a_tilde)|^2_M / 2,
+
+a decrease up to an O(dt^2) term per step, the discretisation error (using the old estimate instead
+adds +dt^2 |Y^T s|^2_Gamma, strictly worse).  Two conditions make the step stable: the velocity loop
+with a_hat frozen (per sample, qd[k+1] = (M + dt D)^-1 (M - dt G) qd[k], D the plant's continuous
+viscous friction, G = -d tau / d qd = K_D + Lambda M_hat + d(C_hat qr_dot)/d qd - F_v,hat) must have
+spectral radius below 1, and the adaptation loop's frequency omega = sqrt(lambda_max(M^-1 Y Gamma Y^T))
+must stay well below 2 / dt.  Measured on the `paper` run at the defaults (true M, frozen-time): for
+t >= 1 s the spectral radius is <= 0.97 and omega dt <= 0.33 (median 0.17).
+
+The paper's initial error (0.5 rad and 1.0 rad against q_m(0) = 0) gives s(0) = (10, 20) rad/s and
+V(0) = 172 J; for the first ~0.1 s the regressor is ~20 times its tracking size and both conditions
+fail for a few samples (omega dt up to 2.4).  Even in continuous time that V(0) can be moved into the
+parameter error (|a_tilde_j| up to sqrt(2 V(0) Gamma_j)): the estimates get kicked to values where the
+1 kHz loop is unstable (Lambda M_hat and C_hat act as sampled velocity feedback).  The box projection
+is what bounds that kick; with ``projection = "none"`` the default gains diverge within 0.1 s on
+`paper`, and the pure law survives only with gamma_inertia <= 0.03 (last-period error ~0.5 deg).
+
+Projection (default on)
+-----------------------
+After each update a_hat is clipped to a box.  Gamma is diagonal, so clipping each coordinate is the
+projection onto the box in the Gamma^-1-weighted norm of V: when the true a lies in the box, the
+projection never increases a_tilde^T Gamma^-1 a_tilde, and the Lyapunov argument survives.  The box
+comes from designer knowledge only (ArmInfo.nominal and payload_rating):
+
+    inertia_box = (low, high):  low x b_j,nominal <= b_j <= high x b_j,(nominal + rated payload at the flange)
+    friction_box = k:           |a_j| <= k |a_j,nominal| for the eight friction parameters
+
+Defaults (0, 1.5) and 3.  The friction box is wide on purpose, and its lower side is negative: on the
+paper scenario the disturbance 100 sin(2 pi t) is in phase with the desired velocity, so the viscous
+estimates legitimately go negative (about fv - 100 / qd_m,max: -19 for T1, -12 for T2) and absorb
+most of it; a physical box (fv >= 0) would forbid that.  ``a_low`` / ``a_high`` (12 numbers, order of
+PARAM_NAMES) replace either side of the box explicitly.
+
+Telemetry: "a_hat/<name>" for each parameter, "s" (2,) rad/s, "V" = s^T M_hat s / 2 (J) with M_hat
+from the current estimate, and with the projection on, "a_hat_on_bound" (how many estimates sit on a
+bound of the box).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar
+
+import numpy as np
+
+from controllers.base import ArmInfo, ConfigError, ControllerBase, JointState, Param, Reference
+
+__all__ = ["PARAM_NAMES", "SlotineLi", "mass_matrix", "regressor"]
+
+#: Names of the 12 parameters, in the order of a_hat and of the regressor columns.
+PARAM_NAMES: tuple[str, ...] = (
+    "b1", "b2", "b3", "b4",
+    "fv_plus_t1", "fv_minus_t1", "fc_plus_t1", "fc_minus_t1",
+    "fv_plus_t2", "fv_minus_t2", "fc_plus_t2", "fc_minus_t2",
+)
+N_PARAMS = len(PARAM_NAMES)
+
+
+def _fill_regressor(Y: np.ndarray, q2: float, qd1: float, qd2: float,
+                    qr1: float, qr2: float, qrr1: float, qrr2: float) -> None:
+    """Write Y(q, qd, qr_dot, qr_dd), (2, 12), into Y in place (plain floats, no allocation)."""
+    c = math.cos(q2)
+    sn = math.sin(q2)
+    Y[0, 0] = qrr1
+    Y[0, 1] = qrr2
+    Y[0, 2] = c * (2.0 * qrr1 + qrr2) - sn * (qd2 * qr1 + (qd1 + qd2) * qr2)
+    Y[0, 3] = 0.0
+    Y[1, 0] = 0.0
+    Y[1, 1] = qrr1
+    Y[1, 2] = c * qrr1 + sn * qd1 * qr1
+    Y[1, 3] = qrr2
+    for row, v in ((0, qd1), (1, qd2)):
+        k = 4 + 4 * row
+        pos = v > 0.0
+        neg = v < 0.0
+        Y[row, k] = v if pos else 0.0
+        Y[row, k + 1] = v if neg else 0.0
+        Y[row, k + 2] = 1.0 if pos else 0.0
+        Y[row, k + 3] = 1.0 if neg else 0.0
+
+
+def regressor(q: np.ndarray, qd: np.ndarray, qr_dot: np.ndarray, qr_dd: np.ndarray) -> np.ndarray:
+    """Slotine-Li regressor Y, (2, 12), with Y a = M(q) qr_dd + C(q, qd) qr_dot + F(qd).
+
+    q: (2,) rad.  qd: (2,) rad/s (measured; also selects the friction direction).
+    qr_dot: (2,) rad/s.  qr_dd: (2,) rad/s^2.  Columns in the order of PARAM_NAMES.
+    """
+    Y = np.zeros((2, N_PARAMS))
+    _fill_regressor(Y, float(q[1]), float(qd[0]), float(qd[1]),
+                    float(qr_dot[0]), float(qr_dot[1]), float(qr_dd[0]), float(qr_dd[1]))
+    return Y
+
+
+def mass_matrix(a: np.ndarray, q2: float) -> np.ndarray:
+    """M(q2) from the inertial part of a parameter vector a (b1, b2, b3, b4 first), (2, 2) kg m^2."""
+    c = math.cos(q2)
+    m12 = a[1] + a[2] * c
+    return np.array([[a[0] + 2.0 * a[2] * c, m12], [m12, a[3]]])
+
+
+class SlotineLi(ControllerBase):
+    """Slotine and Li's adaptive controller with the arm's full 12-parameter regressor."""
+
+    name = "slotine_li"
+    description = "Slotine-Li adaptive control: inertia (b1..b4) and asymmetric friction estimated on line"
+    params: ClassVar[dict[str, Param]] = {
+        "lam": Param(20.0, "Lambda, sliding-surface slope s = e_dot + Lambda e, 1/s (one or per joint)",
+                     kind="vector", low=0.0, tune=(5.0, 60.0)),
+        "kd": Param((28.0, 5.0), "K_D, torque-space gain on s, N m s/rad (one or per joint)",
+                    kind="vector", low=0.0, tune=(1.0, 50.0)),
+        "gamma_inertia": Param(3.0, "Gamma for b1, b2, b3, b4: one number or four; "
+                               "(kg m^2/s) per (rad/s^2 * rad/s)", kind="vector", low=0.0, tune=(0.01, 10.0)),
+        "gamma_viscous": Param(30.0, "Gamma for fv+, fv- of each joint (one or per joint); "
+                               "(N m s/rad/s) per (rad/s * rad/s)", kind="vector", low=0.0, tune=(0.5, 500.0)),
+        "gamma_coulomb": Param(10.0, "Gamma for fc+, fc- of each joint (one or per joint); "
+                               "(N m/s) per (rad/s)", kind="vector", low=0.0, tune=(1.0, 2000.0)),
+        "a0": Param("nominal", "initial estimate: 'nominal' (ArmInfo.nominal, eq. 4.2) or 'zero'",
+                    kind="str", choices=("nominal", "zero")),
+        "projection": Param("box", "keep a_hat in a box by clipping: 'box' (bounds below) or 'none'",
+                            kind="str", choices=("box", "none")),
+        "inertia_box": Param((0.0, 1.5), "box of b1..b4 as factors (low, high): low x nominal <= b_j <= high x "
+                             "(nominal with the rated payload at the flange)", kind="list", low=0.0),
+        "friction_box": Param(3.0, "box of each friction parameter: |a_j| <= factor x |nominal a_j|", low=0.0),
+        "a_low": Param(None, "explicit lower bounds of a_hat (12 numbers, order of PARAM_NAMES); "
+                       "replace the box's lower side", kind="list"),
+        "a_high": Param(None, "explicit upper bounds of a_hat (12 numbers, order of PARAM_NAMES); "
+                        "replace the box's upper side", kind="list"),
+    }
+
+    def __init__(self, **params: Any) -> None:
+        super().__init__(**params)
+        gi = self.p["gamma_inertia"]
+        gi = (gi,) if isinstance(gi, float) else tuple(gi)
+        if len(gi) not in (1, 4):
+            raise ConfigError(f"parameter 'gamma_inertia': expected one number or four (b1..b4), got {len(gi)}")
+        self._gamma_inertia = gi * 4 if len(gi) == 1 else gi
+        ib = self.p["inertia_box"]
+        if len(ib) != 2 or ib[0] > ib[1]:
+            raise ConfigError(f"parameter 'inertia_box': expected two factors (low, high) with low <= high, got {list(ib)}")
+        self._explicit: list[np.ndarray | None] = []
+        for key in ("a_low", "a_high"):
+            v = self.p[key]
+            if v is not None and self.p["projection"] == "none":
+                raise ConfigError(f"parameter '{key}': bounds need projection = 'box' (it is 'none')")
+            if v is not None and len(v) != N_PARAMS:
+                raise ConfigError(f"parameter '{key}': expected {N_PARAMS} numbers ({', '.join(PARAM_NAMES)}), "
+                                  f"got {len(v)}")
+            self._explicit.append(None if v is None else np.array(v, dtype=float))
+        self.a_hat = np.zeros(N_PARAMS)
+        self._Y = np.zeros((2, N_PARAMS))
+        self._s = np.zeros(2)
+        self._tau = np.zeros(2)
+        self._q2 = 0.0
+
+    # ------------------------------------------------------------------ lifecycle
+    def configure(self, arm: ArmInfo) -> None:
+        super().configure(arm)
+        if arm.n != 2:
+            raise ConfigError(f"SlotineLi: the regressor is for the two-link TT-3000 (2 joints), got {arm.n}")
+        self.lam = self.vector("lam", 2)
+        self.kd = self.vector("kd", 2)
+        gv = self.vector("gamma_viscous", 2)
+        gc = self.vector("gamma_coulomb", 2)
+        self.gamma = np.array([*self._gamma_inertia,
+                               gv[0], gv[0], gc[0], gc[0],
+                               gv[1], gv[1], gc[1], gc[1]], dtype=float)
+        self.a0 = self.initial_estimate(arm)
+        self._project = self.p["projection"] == "box"
+        if self._project:
+            lo, hi = self.box(arm)
+            if self._explicit[0] is not None:
+                lo = self._explicit[0]
+            if self._explicit[1] is not None:
+                hi = self._explicit[1]
+            bad = [PARAM_NAMES[i] for i in np.flatnonzero(lo > hi)]
+            if bad:
+                raise ConfigError(f"parameters 'a_low', 'a_high': lower bound above upper bound for {', '.join(bad)}")
+            outside = [PARAM_NAMES[i] for i in np.flatnonzero((self.a0 < lo) | (self.a0 > hi))]
+            if outside:
+                raise ConfigError(f"projection box: the initial estimate (a0 = {self.p['a0']!r}) lies outside the "
+                                  f"bounds for {', '.join(outside)}; widen the bounds or change 'a0'")
+        else:
+            lo, hi = np.full(N_PARAMS, -np.inf), np.full(N_PARAMS, np.inf)
+        self.a_low, self.a_high = lo, hi
+        self.a_hat = self.a0.copy()
+        self._names = tuple(f"a_hat/{n}" for n in PARAM_NAMES)
+
+    def initial_estimate(self, arm: ArmInfo) -> np.ndarray:
+        """a_hat(0), (12,), from the nominal model ('nominal') or zeros ('zero')."""
+        if self.p["a0"] == "zero":
+            return np.zeros(N_PARAMS)
+        return self._nominal_vector(arm)
+
+    @staticmethod
+    def _nominal_vector(arm: ArmInfo) -> np.ndarray:
+        nom = arm.nominal
+        f = nom.friction
+        a = [nom.a1, nom.a2, nom.a3, nom.a4]
+        for i in range(2):
+            a += [f.fv_plus[i], f.fv_minus[i], f.fc_plus[i], f.fc_minus[i]]
+        return np.array(a, dtype=float)
+
+    def box(self, arm: ArmInfo) -> tuple[np.ndarray, np.ndarray]:
+        """The projection box (a_low, a_high), (12,) each, from the nominal model and the rated payload."""
+        nom = arm.nominal
+        loaded = nom.with_payload(arm.payload_rating)
+        lo_f, hi_f = self.p["inertia_box"]
+        b_nom = np.array([nom.a1, nom.a2, nom.a3, nom.a4])
+        b_loaded = np.array([loaded.a1, loaded.a2, loaded.a3, loaded.a4])
+        f_nom = np.abs(self._nominal_vector(arm)[4:]) * self.p["friction_box"]
+        lo = np.concatenate([lo_f * np.minimum(b_nom, b_loaded), -f_nom])
+        hi = np.concatenate([hi_f * np.maximum(b_nom, b_loaded), f_nom])
+        return lo, hi
+
+    def reset(self, t: float, state: JointState) -> None:
+        self.a_hat = self.a0.copy()
+        self._s[:] = 0.0
+        self._tau = np.zeros(2)
+        self._q2 = float(state.q[1])
+
+    # ------------------------------------------------------------------ control
+    def update(self, t: float, dt: float, state: JointState, ref: Reference) -> np.ndarray:
+        q, qd = state.q, state.qd
+        self._q2 = float(q[1])
+        lam1, lam2 = self.lam
+        e1 = float(q[0] - ref.q_m[0])
+        e2 = float(q[1] - ref.q_m[1])
+        ed1 = float(qd[0] - ref.qd_m[0])
+        ed2 = float(qd[1] - ref.qd_m[1])
+        s1 = ed1 + lam1 * e1
+        s2 = ed2 + lam2 * e2
+        Y = self._Y
+        _fill_regressor(Y, float(q[1]), float(qd[0]), float(qd[1]),
+                        float(ref.qd_m[0]) - lam1 * e1, float(ref.qd_m[1]) - lam2 * e2,
+                        float(ref.qdd_m[0]) - lam1 * ed1, float(ref.qdd_m[1]) - lam2 * ed2)
+        s = self._s
+        s[0] = s1
+        s[1] = s2
+        # a_hat[k+1] = a_hat[k] - dt Gamma Y^T s (exact over the hold), then the box projection.
+        a = self.a_hat
+        a -= (dt * self.gamma) * (Y.T @ s)
+        if self._project:
+            np.clip(a, self.a_low, self.a_high, out=a)
+        tau = Y @ a
+        tau -= self.kd * s
+        self._tau = tau
+        return tau
+
+    def telemetry(self) -> dict[str, Any]:
+        a = self.a_hat
+        out: dict[str, Any] = {name: float(v) for name, v in zip(self._names, a)}
+        s1, s2 = float(self._s[0]), float(self._s[1])
+        out["s"] = np.array([s1, s2])
+        c = math.cos(self._q2)
+        m11 = a[0] + 2.0 * a[2] * c
+        m12 = a[1] + a[2] * c
+        out["V"] = float(0.5 * (m11 * s1 * s1 + 2.0 * m12 * s1 * s2 + a[3] * s2 * s2))
+        if self._project:
+            out["a_hat_on_bound"] = float(np.count_nonzero((a <= self.a_low) | (a >= self.a_high)))
+        return out

@@ -1,0 +1,445 @@
+"""``tt3000 reproduce``: the study's experiment redone, with recordings, figures and a verdict.
+
+Runs IAFC, Slotine-Li and the baselines on ``paper`` and on variants that separate the causes (no
+payload change, no disturbance, neither); IAFC also with ``prior = "none"`` and with the study's
+printed gains (``gains = "paper"``).  Writes, in DIR:
+
+* ``runs/<run id>/``: every run's outputs, as ``tt3000 run`` writes them;
+* ``reproduce.rrd``: all runs in one recording, one entity tree per run (``runs/<run id>/...``),
+  with a blueprint laid out like the study's Figures 4.3 to 4.8;
+* ``figures/*.png``: the same figures as static images (needs matplotlib, extra ``plots``);
+* ``report.md``: metrics per controller and variant, each claim of the study against what was
+  measured with a verdict, the model errata and assumptions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from runner.parallel import RunSpec, run_many
+
+VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
+    "paper": ("the study's scenario: payload pick and place and the 100 N m disturbance", {}),
+    "no-payload": ("no payload change (disturbance kept)", {"payload.schedule": [[0.0, 0.0]]}),
+    "no-disturbance": ("no disturbance (payload changes kept)", {"disturbance.amplitude": [0.0, 0.0]}),
+    "neither": ("neither payload change nor disturbance", {"payload.schedule": [[0.0, 0.0]], "disturbance.amplitude": [0.0, 0.0]}),
+}
+
+
+@dataclass(frozen=True)
+class Entry:
+    key: str
+    controller: str
+    params: dict[str, Any]
+    label: str
+
+
+ENTRIES = (
+    Entry("iafc", "iafc", {}, "IAFC (tuned adaptation gains, linguistic prior)"),
+    Entry("iafc-prior-none", "iafc", {"prior": "none"}, "IAFC, prior = none"),
+    Entry("iafc-gains-paper", "iafc", {"gains": "paper"}, "IAFC, the study's printed gains"),
+    Entry("slotine_li", "slotine_li", {}, "Slotine-Li (a_hat(0) from the nominal model)"),
+    Entry("computed_torque", "computed_torque", {}, "computed torque on eq. 4.2 as printed"),
+    Entry("computed_torque-min_eig", "computed_torque", {"min_eig": 0.03}, "computed torque, M_hat eigenvalues >= 0.03"),
+    Entry("pd", "pd", {}, "joint PD"),
+)
+
+
+def plan(overrides: Mapping[str, Any] | None = None) -> list[RunSpec]:
+    """Every run of the reproduction, in report order."""
+    specs = []
+    for variant, (_desc, var_over) in VARIANTS.items():
+        for e in ENTRIES:
+            specs.append(RunSpec(
+                run_id=f"{e.key}__{variant}", controller=e.controller, params=dict(e.params),
+                scenario="paper", overrides={**var_over, **(overrides or {})}, label=f"{e.label} [{variant}]",
+            ))
+    return specs
+
+
+# ---------------------------------------------------------------------------------------------
+# command
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser("reproduce", help="redo the study's experiment: runs, reproduce.rrd, figures, report.md")
+    p.add_argument("--out", help="output directory (default runs/reproduce-<timestamp>)")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 2, help="parallel processes (default: cores)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key in every run")
+    p.add_argument("--no-progress", action="store_true", help="no progress line")
+    p.set_defaults(func=cmd_reproduce)
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from runner.cli import UsageError
+    from runner.scenario import ScenarioError, load_scenario, parse_overrides
+    from runner.registry import RegistryError, resolve
+
+    try:
+        overrides = parse_overrides(args.set)
+        scenario = load_scenario("paper", overrides)
+        for v_over in VARIANTS.values():
+            load_scenario("paper", {**v_over[1], **overrides})
+    except ScenarioError as exc:
+        raise UsageError(str(exc)) from None
+    if args.workers < 1:
+        raise UsageError(f"--workers {args.workers}: expected an integer >= 1")
+    for e in ENTRIES:
+        try:
+            resolve(e.controller)
+        except RegistryError as exc:
+            raise UsageError(f"reproduce needs controller '{e.controller}': {exc}") from None
+    out = Path(args.out) if args.out else Path("runs") / f"reproduce-{time.strftime('%Y%m%d-%H%M%S')}"
+    if out.exists() and any(out.iterdir()):
+        raise UsageError(f"--out {str(out)!r} exists and is not empty; choose a new directory")
+    out.mkdir(parents=True, exist_ok=True)
+    specs = plan(overrides)
+    t0 = time.perf_counter()
+    outcomes = run_many(specs, out / "runs", workers=args.workers, record=True, keep_result=True,
+                        total_sim=scenario.duration * len(specs), show_progress=not args.no_progress)
+    elapsed = time.perf_counter() - t0
+    summary = write_products(out, specs, outcomes, overrides, elapsed)
+    print(summary)
+    print(f"outputs in {out}: report.md, reproduce.rrd, figures/, runs/")
+    return 0
+
+
+def write_products(out: Path, specs: list[RunSpec], outcomes: list[dict[str, Any]], overrides: Mapping[str, Any],
+                   elapsed: float) -> str:
+    """reproduce.rrd, figures, report.md from finished runs; returns the console summary."""
+    from runner.experiment import geometry
+    from runner.plant import Plant
+    from runner.scenario import load_scenario
+
+    geo = geometry(Plant(load_scenario("paper", dict(overrides))))
+    results = {o["run_id"]: o for o in outcomes}
+    write_recording(out / "reproduce.rrd", specs, results, geo)
+    figures_note = write_figures(out / "figures", specs, results)
+    report = build_report(specs, results, overrides, elapsed, figures_note)
+    (out / "report.md").write_text(report, encoding="utf-8")
+    return verdict_summary(specs, results)
+
+
+# ---------------------------------------------------------------------------------------------
+# recording
+
+
+SIDE_BY_SIDE = ("slotine_li", "iafc")
+
+
+def write_recording(path: Path, specs: list[RunSpec], results: Mapping[str, dict[str, Any]], geo: Mapping[str, float]) -> None:
+    import rerun as rr
+
+    from runner.recording import log_run
+
+    rec = rr.RecordingStream("tt3000", recording_id="tt3000-reproduce")
+    tmp = path.with_name(f".{path.name}.tmp")
+    rec.save(tmp, default_blueprint=reproduce_blueprint(specs))
+    rec.send_recording_name("tt3000 reproduce")
+    for s in specs:
+        res = results[s.run_id].get("result")
+        if res is None or res.n_rows == 0:
+            continue
+        log_run(rec, res, geo, prefix=f"runs/{s.run_id}", label=s.run_id)
+    rec.flush()
+    rec.disconnect()
+    os.replace(tmp, path)
+
+
+def reproduce_blueprint(specs: list[RunSpec]) -> Any:
+    """Figures 4.3-4.8 side by side (Slotine-Li | IAFC on paper), then the panels of every variant."""
+    import rerun.blueprint as rrb
+
+    def col(key: str, variant: str) -> Any:
+        base = f"/runs/{key}__{variant}"
+        title = {"slotine_li": "Slotine-Li", "iafc": "IAFC"}.get(key, key)
+        return rrb.Vertical(
+            rrb.TimeSeriesView(origin=f"{base}/position/t1", name=f"{title}: T1 position, desired vs actual (deg)"),
+            rrb.TimeSeriesView(origin=f"{base}/error/t1", name=f"{title}: T1 tracking error (deg)"),
+            rrb.TimeSeriesView(origin=f"{base}/position/t2", name=f"{title}: T2 position, desired vs actual (deg)"),
+            rrb.TimeSeriesView(origin=f"{base}/error/t2", name=f"{title}: T2 tracking error (deg)"),
+            rrb.TimeSeriesView(origin=f"{base}/torque", name=f"{title}: control torques (N m)"),
+            name=title,
+        )
+
+    figures = rrb.Horizontal(*(col(k, "paper") for k in SIDE_BY_SIDE), name="Figures 4.3-4.8 (paper)")
+    extras = rrb.Grid(
+        rrb.TimeSeriesView(origin="/runs/iafc__paper/payload", name="payload mass (kg)"),
+        rrb.TimeSeriesView(origin="/runs/iafc__paper/telemetry", contents=["+ $origin/V_e", "+ $origin/supervisor"],
+                           name="IAFC: V_e and supervisor (0/1)"),
+        rrb.TimeSeriesView(origin="/runs/iafc__paper/telemetry", contents=["+ $origin/phi_f_norm", "+ $origin/phi_g_norm"],
+                           name="IAFC: parameter norms |phi_f|, |phi_g|"),
+        rrb.TimeSeriesView(origin="/runs/slotine_li__paper/telemetry", name="Slotine-Li: a_hat, s, V"),
+        rrb.Spatial3DView(origin="/runs/iafc__paper/arm", name="IAFC: arm and payload"),
+        rrb.Spatial3DView(origin="/runs/slotine_li__paper/arm", name="Slotine-Li: arm and payload"),
+        name="payload, Lyapunov, parameters, 3D",
+    )
+    variants = []
+    for variant in VARIANTS:
+        if variant == "paper":
+            continue
+        variants.append(rrb.Horizontal(*(col(k, variant) for k in SIDE_BY_SIDE), name=f"variant: {variant}"))
+    baselines = rrb.Grid(
+        *(rrb.TimeSeriesView(origin=f"/runs/{e.key}__paper/error", name=f"{e.key}: tracking error (deg)") for e in ENTRIES),
+        name="all controllers: error on paper",
+    )
+    return rrb.Blueprint(rrb.Tabs(figures, extras, baselines, *variants), collapse_panels=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# figures
+
+
+def write_figures(folder: Path, specs: list[RunSpec], results: Mapping[str, dict[str, Any]]) -> str:
+    """PNG figures like the study's 4.3-4.8 and a summary; returns a note for the report."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        msg = "figures/ not written: matplotlib is missing; install it with `pip install 'tt3000-bench[plots]'`"
+        print(msg)
+        return msg
+    folder.mkdir(parents=True, exist_ok=True)
+    written = []
+    names = {"slotine_li": ("Slotine and Li's method", ("4.3", "4.4", "4.5")), "iafc": ("IAFC", ("4.6", "4.7", "4.8"))}
+    for key, (title, figs) in names.items():
+        res = results.get(f"{key}__paper", {}).get("result")
+        if res is None or res.n_rows == 0:
+            continue
+        t = res.t
+        for j, (joint, fig_no) in enumerate(zip(("T1", "T2"), figs[:2])):
+            fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
+            ax1.plot(t, np.degrees(res.qref[:, j]), "k--", lw=1.0, label="desired")
+            ax1.plot(t, np.degrees(res.q[:, j]), lw=1.3, label="actual")
+            ax1.set_ylabel("position (deg)")
+            ax1.legend(loc="upper right")
+            ax1.set_title(f"Fig. {fig_no}: {joint} axis, {title} (paper scenario)")
+            ax2.plot(t, np.degrees(res.qref[:, j] - res.q[:, j]), lw=1.0)
+            ax2.set_ylabel("tracking error (deg)")
+            ax2.set_xlabel("time (s)")
+            _shade_payload(ax1, t, res.payload_mass)
+            _shade_payload(ax2, t, res.payload_mass)
+            fig.tight_layout()
+            name = f"fig{fig_no.replace('.', '_')}_{key}_{joint.lower()}.png"
+            fig.savefig(folder / name, dpi=110)
+            plt.close(fig)
+            written.append(name)
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        ax.plot(t, res.tau[:, 0], lw=1.0, label="T1")
+        ax.plot(t, res.tau[:, 1], lw=1.0, label="T2")
+        ax.set_title(f"Fig. {figs[2]}: control torques, {title} (paper scenario)")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("torque (N m)")
+        ax.legend(loc="upper right")
+        _shade_payload(ax, t, res.payload_mass)
+        fig.tight_layout()
+        name = f"fig{figs[2].replace('.', '_')}_{key}_torque.png"
+        fig.savefig(folder / name, dpi=110)
+        plt.close(fig)
+        written.append(name)
+    # summary: last-period RMS error per controller and variant
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    keys = [e.key for e in ENTRIES]
+    width = 0.8 / len(VARIANTS)
+    for j, ax in enumerate(axes):
+        for vi, variant in enumerate(VARIANTS):
+            vals = []
+            for k in keys:
+                m = results.get(f"{k}__{variant}", {}).get("metrics")
+                v = m[("t1", "t2")[j]]["rms_error_deg_last_period"] if m and m["status"] == "ok" else None
+                vals.append(v if v is not None else np.nan)
+            ax.bar(np.arange(len(keys)) + vi * width, vals, width, label=variant)
+        ax.set_xticks(np.arange(len(keys)) + 0.4 - width / 2)
+        ax.set_xticklabels(keys, rotation=35, ha="right", fontsize=8)
+        ax.set_yscale("log")
+        ax.set_title(f"{('T1', 'T2')[j]}: steady-state (last-period) RMS error")
+        ax.set_ylabel("deg")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(folder / "summary_steady_state_error.png", dpi=110)
+    plt.close(fig)
+    written.append("summary_steady_state_error.png")
+    return f"figures/: {', '.join(written)}"
+
+
+def _shade_payload(ax: Any, t: np.ndarray, mass: np.ndarray) -> None:
+    on = mass > 0
+    if not np.any(on):
+        return
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(int), [0]])))
+    for a, b in zip(edges[::2], edges[1::2]):
+        ax.axvspan(t[a], t[min(b, t.size - 1)], color="orange", alpha=0.12, lw=0)
+
+
+# ---------------------------------------------------------------------------------------------
+# report
+
+
+def _m(results: Mapping[str, dict[str, Any]], key: str, variant: str) -> dict[str, Any] | None:
+    return results.get(f"{key}__{variant}", {}).get("metrics")
+
+
+def _fmt(v: Any, digits: int = 3) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "n/a"
+    return f"{v:.{digits}g}" if abs(v) < 1e-3 or abs(v) >= 1e4 else f"{v:.{digits}f}"
+
+
+def transient_max_error(result: Any, joint: int, window: float = 1.0) -> float | None:
+    """Max |e| in deg over the first ``window`` seconds (the transient of the study's Fig. 4.3/4.6)."""
+    if result is None or result.n_rows == 0:
+        return None
+    sel = result.t < window
+    return float(np.max(np.abs(np.degrees(result.qref[sel, joint] - result.q[sel, joint]))))
+
+
+def claims(results: Mapping[str, dict[str, Any]]) -> list[dict[str, Any]]:
+    """Each claim of the study with the measured numbers and a verdict (IAFC vs Slotine-Li)."""
+    out = []
+
+    def both(metric: str, variant: str = "paper") -> tuple[list[float | None], list[float | None]]:
+        a, b = _m(results, "iafc", variant), _m(results, "slotine_li", variant)
+        get = (lambda m, j: m[j][metric] if m and m["status"] == "ok" else None)
+        return [get(a, j) for j in ("t1", "t2")], [get(b, j) for j in ("t1", "t2")]
+
+    def verdict(iafc: list[float | None], sl: list[float | None]) -> str:
+        pairs = [(x, y) for x, y in zip(iafc, sl) if x is not None and y is not None]
+        if len(pairs) < len(iafc):
+            return "not measured (a run did not finish)"
+        wins = sum(x < y for x, y in pairs)
+        return "holds" if wins == len(pairs) else ("does not hold" if wins == 0 else "mixed")
+
+    def pair_text(iafc: list[float | None], sl: list[float | None], unit: str) -> str:
+        return "; ".join(f"{j}: IAFC {_fmt(x)} vs Slotine-Li {_fmt(y)} {unit}" for j, x, y in zip(("T1", "T2"), iafc, sl))
+
+    # 1. transient
+    ri = results.get("iafc__paper", {}).get("result")
+    rs = results.get("slotine_li__paper", {}).get("result")
+    ti = [transient_max_error(ri, j) for j in (0, 1)]
+    ts = [transient_max_error(rs, j) for j in (0, 1)]
+    out.append({"claim": "Transient response improved with IAFC (Figs. 4.3 vs 4.6)",
+                "measure": "max |e| over the first second, paper", "measured": pair_text(ti, ts, "deg"),
+                "verdict": verdict(ti, ts)})
+    # 2. steady-state error
+    a, b = both("rms_error_deg_last_period")
+    out.append({"claim": "Steady-state errors significantly reduced with IAFC",
+                "measure": "RMS error over the last period (9-10 s), paper", "measured": pair_text(a, b, "deg"),
+                "verdict": verdict(a, b)})
+    # 3. torque magnitude
+    a, b = both("rms_torque")
+    a2, b2 = both("max_torque")
+    v = verdict(a, b)
+    v2 = verdict(a2, b2)
+    out.append({"claim": "Magnitude of the control torque significantly reduced with IAFC",
+                "measure": "RMS and peak torque, paper",
+                "measured": pair_text(a, b, "N m RMS") + " | peak: " + pair_text(a2, b2, "N m"),
+                "verdict": v if v == v2 else "mixed"})
+    # 4. robustness to mass variation: error increase caused by the payload changes
+    inc_i, inc_s = [], []
+    for j in ("t1", "t2"):
+        vals = []
+        for key in ("iafc", "slotine_li"):
+            with_p, without = _m(results, key, "paper"), _m(results, key, "no-payload")
+            if with_p and without and with_p["status"] == without["status"] == "ok":
+                vals.append(with_p[j]["rms_error_deg_after_transient"] - without[j]["rms_error_deg_after_transient"])
+            else:
+                vals.append(None)
+        inc_i.append(vals[0])
+        inc_s.append(vals[1])
+    a, b = both("rms_error_deg_after_transient")
+    rob = verdict([abs(x) if x is not None else None for x in inc_i], [abs(x) if x is not None else None for x in inc_s])
+    absolute = verdict(a, b)
+    out.append({"claim": "IAFC outperforms Slotine-Li under mass variation",
+                "measure": "RMS error after the first second with payload changes (paper), and its change against the no-payload variant",
+                "measured": pair_text(a, b, "deg") + " | change caused by the payload: " + pair_text(inc_i, inc_s, "deg"),
+                "verdict": absolute if absolute == rob else "mixed"})
+    # 5. Theorem 1: always smaller steady-state error
+    rows = []
+    all_i, all_s = [], []
+    for variant in VARIANTS:
+        a, b = both("rms_error_deg_last_period", variant)
+        all_i += a
+        all_s += b
+        rows.append(f"{variant}: " + ", ".join(f"{j} {_fmt(x)}/{_fmt(y)}" for j, x, y in zip(("T1", "T2"), a, b)))
+    out.append({"claim": "Theorem 1: IAFC's steady-state errors are always smaller than Slotine-Li's (erratum 4: the proof does not follow)",
+                "measure": "last-period RMS error (deg, IAFC/Slotine-Li), every variant and joint",
+                "measured": "; ".join(rows), "verdict": verdict(all_i, all_s)})
+    return out
+
+
+def build_report(specs: list[RunSpec], results: Mapping[str, dict[str, Any]], overrides: Mapping[str, Any],
+                 elapsed: float, figures_note: str) -> str:
+    from runner.experiment import versions
+    from runner.scenario import load_scenario
+
+    sc = load_scenario("paper", dict(overrides))
+    lines = ["# tt3000 reproduce: the study redone in MuJoCo", ""]
+    lines.append(f"{len(specs)} runs of {sc.duration:g} s simulated each, in {elapsed:.1f} s of wall time. "
+                 f"Versions: {json.dumps(versions())}.")
+    if overrides:
+        lines.append(f"Scenario overrides for every run: `{json.dumps(dict(overrides))}`.")
+    lines += ["", "## Claims of the study against what was measured", "",
+              "| claim | measure | measured | verdict |", "|---|---|---|---|"]
+    for c in claims(results):
+        lines.append(f"| {c['claim']} | {c['measure']} | {c['measured']} | **{c['verdict']}** |")
+    lines += ["", "IAFC here is the default configuration (adaptation gains tuned so that learning acts within a run, "
+              "linguistic prior); the study's printed gains are the run `iafc-gains-paper`, and the zero-knowledge "
+              "start is `iafc-prior-none` (tables below).", ""]
+    lines += ["## Metrics per controller and variant", ""]
+    for variant, (desc, _o) in VARIANTS.items():
+        lines += [f"### {variant}: {desc}", "",
+                  "| run | status | T1 rms (deg) | T1 max | T1 last period | T2 rms (deg) | T2 max | T2 last period | T1 rms tau (N m) | T2 rms tau | T1 max tau | T2 max tau |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for e in ENTRIES:
+            m = _m(results, e.key, variant)
+            if m is None:
+                lines.append(f"| {e.key} | failed (bad input) | " + " | ".join(["n/a"] * 10) + " |")
+                continue
+            t1, t2 = m["t1"], m["t2"]
+            status = m["status"] + (f" at {m['diverged_at']:.3f} s" if m["status"] == "diverged" else "")
+            cells = [t1["rms_error_deg"], t1["max_error_deg"], t1["rms_error_deg_last_period"],
+                     t2["rms_error_deg"], t2["max_error_deg"], t2["rms_error_deg_last_period"],
+                     t1["rms_torque"], t2["rms_torque"], t1["max_torque"], t2["max_torque"]]
+            lines.append(f"| {e.key} | {status} | " + " | ".join(_fmt(c) for c in cells) + " |")
+        lines.append("")
+    lines += ["Every number above is read from `runs/<run>/metrics.json`; errors e = q_ref - q in degrees; "
+              "'last period' is the RMS over the last period of the reference (the steady state).", ""]
+    lines += ["## Model errata and assumptions", "",
+              "1. Eq. 4.2's inertia matrix is not physical (a2 (a1 - a2) < a3^2; indefinite for |q2| < 25.4 deg). "
+              "The plant is the nearest physically consistent fit (models/README.md: lambda_min = 0.030 kg m^2, "
+              "entries within 0.104 kg m^2). The controllers are given eq. 4.2 as printed as their nominal model, "
+              "which is why plain computed torque on it is unstable near q2 = 0.",
+              "2. The study's mass profile (its Figure 4.2) is missing. Assumed: 2 kg picked at t = 2 s (arm at home), "
+              "placed at 4.5 s, picked at 6 s, placed at 8.5 s (runner/scenarios/paper.toml).",
+              "3. The study's error dynamics print A with rows [Kp Kv]; a stable A needs [-Kp -Kv] (used here).",
+              "4. Theorem 1 does not follow from its lemmas; it is tested above on equal terms, not assumed.",
+              "5. The disturbance tau_d = 100 sin(2 pi t) N m is applied to both joints (the study does not say which).",
+              "6. No sample rate is given in the study: control runs at 1 kHz with zero-order hold, physics at 2 kHz.",
+              "", "## Files", "",
+              "- `reproduce.rrd`: all runs (entity tree `runs/<run>/`), blueprint like Figures 4.3-4.8: open with "
+              "`tt3000 replay reproduce.rrd` or `rerun reproduce.rrd`.",
+              f"- {figures_note}",
+              "- `runs/<run>/`: config.json, timeseries.csv, metrics.json, recording.rrd of each run.", ""]
+    return "\n".join(lines)
+
+
+def verdict_summary(specs: list[RunSpec], results: Mapping[str, dict[str, Any]]) -> str:
+    lines = ["claim verdicts (IAFC vs Slotine-Li):"]
+    for c in claims(results):
+        lines.append(f"  {c['verdict']:>14}  {c['claim']}")
+    bad = [s.run_id for s in specs if results[s.run_id]["status"] != "ok"]
+    if bad:
+        lines.append(f"runs not ok: {', '.join(bad)}")
+    return "\n".join(lines)

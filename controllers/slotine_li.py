@@ -218,8 +218,9 @@ class SlotineLi(ControllerBase):
         self.a_hat = np.zeros(N_PARAMS)
         self._Y = np.zeros((2, N_PARAMS))
         self._s = np.zeros(2)
-        self._tau = np.zeros(2)
-        self._q2 = 0.0
+        self._g = np.zeros(N_PARAMS)
+        self._q2 = self._s1 = self._s2 = 0.0
+        self._dt = math.nan
 
     # ------------------------------------------------------------------ lifecycle
     def configure(self, arm: ArmInfo) -> None:
@@ -251,6 +252,10 @@ class SlotineLi(ControllerBase):
         else:
             lo, hi = np.full(N_PARAMS, -np.inf), np.full(N_PARAMS, np.inf)
         self.a_low, self.a_high = lo, hi
+        self._low_list, self._high_list = lo.tolist(), hi.tolist()
+        self._lam = tuple(self.lam.tolist())
+        self._kd = tuple(self.kd.tolist())
+        self._dt = math.nan
         self.a_hat = self.a0.copy()
         self._names = tuple(f"a_hat/{n}" for n in PARAM_NAMES)
 
@@ -284,46 +289,53 @@ class SlotineLi(ControllerBase):
     def reset(self, t: float, state: JointState) -> None:
         self.a_hat = self.a0.copy()
         self._s[:] = 0.0
-        self._tau = np.zeros(2)
-        self._q2 = float(state.q[1])
+        self._q2, self._s1, self._s2 = float(state.q[1]), 0.0, 0.0
 
     # ------------------------------------------------------------------ control
     def update(self, t: float, dt: float, state: JointState, ref: Reference) -> np.ndarray:
-        q, qd = state.q, state.qd
-        self._q2 = float(q[1])
-        lam1, lam2 = self.lam
-        e1 = float(q[0] - ref.q_m[0])
-        e2 = float(q[1] - ref.q_m[1])
-        ed1 = float(qd[0] - ref.qd_m[0])
-        ed2 = float(qd[1] - ref.qd_m[1])
+        q1, q2 = state.q.tolist()
+        qd1, qd2 = state.qd.tolist()
+        qm1, qm2 = ref.q_m.tolist()
+        qdm1, qdm2 = ref.qd_m.tolist()
+        qddm1, qddm2 = ref.qdd_m.tolist()
+        lam1, lam2 = self._lam
+        e1, e2 = q1 - qm1, q2 - qm2
+        ed1, ed2 = qd1 - qdm1, qd2 - qdm2
         s1 = ed1 + lam1 * e1
         s2 = ed2 + lam2 * e2
+        self._q2, self._s1, self._s2 = q2, s1, s2
         Y = self._Y
-        _fill_regressor(Y, float(q[1]), float(qd[0]), float(qd[1]),
-                        float(ref.qd_m[0]) - lam1 * e1, float(ref.qd_m[1]) - lam2 * e2,
-                        float(ref.qdd_m[0]) - lam1 * ed1, float(ref.qdd_m[1]) - lam2 * ed2)
+        _fill_regressor(Y, q2, qd1, qd2, qdm1 - lam1 * e1, qdm2 - lam2 * e2, qddm1 - lam1 * ed1, qddm2 - lam2 * ed2)
         s = self._s
         s[0] = s1
         s[1] = s2
         # a_hat[k+1] = a_hat[k] - dt Gamma Y^T s (exact over the hold), then the box projection.
+        if dt != self._dt:
+            self._dt = dt
+            self._dt_gamma = dt * self.gamma
+        g = self._g
+        np.dot(s, Y, out=g)
+        g *= self._dt_gamma
         a = self.a_hat
-        a -= (dt * self.gamma) * (Y.T @ s)
+        a -= g
         if self._project:
-            np.clip(a, self.a_low, self.a_high, out=a)
+            np.maximum(a, self.a_low, out=a)
+            np.minimum(a, self.a_high, out=a)
         tau = Y @ a
-        tau -= self.kd * s
-        self._tau = tau
+        tau[0] -= self._kd[0] * s1
+        tau[1] -= self._kd[1] * s2
         return tau
 
     def telemetry(self) -> dict[str, Any]:
-        a = self.a_hat
-        out: dict[str, Any] = {name: float(v) for name, v in zip(self._names, a)}
-        s1, s2 = float(self._s[0]), float(self._s[1])
+        a = self.a_hat.tolist()
+        out: dict[str, Any] = dict(zip(self._names, a))
+        s1, s2 = self._s1, self._s2
         out["s"] = np.array([s1, s2])
         c = math.cos(self._q2)
         m11 = a[0] + 2.0 * a[2] * c
         m12 = a[1] + a[2] * c
-        out["V"] = float(0.5 * (m11 * s1 * s1 + 2.0 * m12 * s1 * s2 + a[3] * s2 * s2))
+        out["V"] = 0.5 * (m11 * s1 * s1 + 2.0 * m12 * s1 * s2 + a[3] * s2 * s2)
         if self._project:
-            out["a_hat_on_bound"] = float(np.count_nonzero((a <= self.a_low) | (a >= self.a_high)))
+            out["a_hat_on_bound"] = float(sum(1 for v, lo, hi in zip(a, self._low_list, self._high_list)
+                                              if v <= lo or v >= hi))
         return out

@@ -24,7 +24,8 @@ Y(q, qd, qr_dot, qr_dd) a = M qr_dd + C(q, qd) qr_dot + F(qd).
 Friction: eq. 4.2's asymmetric law per joint, F_i = fv+ qd (qd > 0) or fv- qd (qd < 0), plus fc+ (qd > 0)
 or fc- (qd < 0); columns [qd 1(qd>0), qd 1(qd<0), 1(qd>0), 1(qd<0)] evaluated at the *measured* qd.
 Then the closed loop is exactly M s_dot + (C + K_D) s = Y a_tilde (a_tilde = a_hat - a) whenever the
-plant follows the law, and V = s^T M s / 2 + a_tilde^T Gamma^-1 a_tilde / 2 has V_dot = -s^T K_D s.
+plant follows the law (it does not at rest, where the plant has stiction, nor within a sample where qd
+changes sign), and V = s^T M s / 2 + a_tilde^T Gamma^-1 a_tilde / 2 has V_dot = -s^T K_D s.
 
 Initial estimate ``a0``: "nominal" (default) takes ArmInfo.nominal (eq. 4.2: b1 = a1, b2 = a2, b3 = a3,
 b4 = a4, and its friction table); "zero" starts from nothing.
@@ -49,9 +50,13 @@ Gamma is per parameter because the parameters span two orders of magnitude (iner
 friction ~4-11) and so do their regressor columns (qr_dd ~ 20 rad/s^2 against 1 for a Coulomb
 column).  Groups: ``gamma_inertia`` (b1..b4, one or four numbers), ``gamma_viscous`` (fv+, fv- of
 each joint), ``gamma_coulomb`` (fc+, fc- of each joint).  Defaults (3, 30, 10) were tuned on the
-`paper` scenario (metrics only, never the simulator's parameters) over a grid of
-gamma_inertia in [0.01, 3], gamma_viscous in [1, 100], gamma_coulomb in [3, 30]: the last-period error
-is flat (0.02-0.05 deg) over a wide region around them; see the README section for the numbers.
+`paper` scenario (its metrics only, never the simulator's parameters): over gamma_inertia in
+[0.3, 10], gamma_viscous in [10, 100], gamma_coulomb in [3, 30] the last-period error is 0.01-0.27 deg,
+and flat at 0.01-0.03 deg once gamma_inertia >= 3 and gamma_viscous >= 30.  Larger gains (up to
+gamma_inertia = 100, gamma_viscous = 300) still run and gain less than 0.01 deg, but shrink the
+sampled-data margin below (omega dt after the transient 0.58 at (10, 100) against 0.33), so the
+defaults sit at the conservative end of the plateau.  The viscous gain matters most: it is how the controller
+absorbs the disturbance (see Projection).
 
 Integration at the control period
 ---------------------------------
@@ -73,16 +78,17 @@ adds +dt^2 |Y^T s|^2_Gamma, strictly worse).  Two conditions make the step stabl
 with a_hat frozen (per sample, qd[k+1] = (M + dt D)^-1 (M - dt G) qd[k], D the plant's continuous
 viscous friction, G = -d tau / d qd = K_D + Lambda M_hat + d(C_hat qr_dot)/d qd - F_v,hat) must have
 spectral radius below 1, and the adaptation loop's frequency omega = sqrt(lambda_max(M^-1 Y Gamma Y^T))
-must stay well below 2 / dt.  Measured on the `paper` run at the defaults (true M, frozen-time): for
+must stay well below 2 / dt.  Measured on the `paper` run at the defaults (true M, frozen time): for
 t >= 1 s the spectral radius is <= 0.97 and omega dt <= 0.33 (median 0.17).
 
 The paper's initial error (0.5 rad and 1.0 rad against q_m(0) = 0) gives s(0) = (10, 20) rad/s and
 V(0) = 172 J; for the first ~0.1 s the regressor is ~20 times its tracking size and both conditions
-fail for a few samples (omega dt up to 2.4).  Even in continuous time that V(0) can be moved into the
+fail for a few samples (omega dt up to 2.4 before t = 0.13 s, spectral radius up to 1.18 before 0.2 s
+and 1.04 for a few samples near 0.5 s).  Even in continuous time that V(0) can be moved into the
 parameter error (|a_tilde_j| up to sqrt(2 V(0) Gamma_j)): the estimates get kicked to values where the
 1 kHz loop is unstable (Lambda M_hat and C_hat act as sampled velocity feedback).  The box projection
 is what bounds that kick; with ``projection = "none"`` the default gains diverge within 0.1 s on
-`paper`, and the pure law survives only with gamma_inertia <= 0.03 (last-period error ~0.5 deg).
+`paper`, and the pure law survives only with gamma_inertia <= 0.05 (best last-period error 0.44 / 0.54 deg).
 
 Projection (default on)
 -----------------------
@@ -178,11 +184,11 @@ class SlotineLi(ControllerBase):
         "kd": Param((28.0, 5.0), "K_D, torque-space gain on s, N m s/rad (one or per joint)",
                     kind="vector", low=0.0, tune=(1.0, 50.0)),
         "gamma_inertia": Param(3.0, "Gamma for b1, b2, b3, b4: one number or four; "
-                               "(kg m^2/s) per (rad/s^2 * rad/s)", kind="vector", low=0.0, tune=(0.01, 10.0)),
+                               "(kg m^2/s) per (rad/s^2 * rad/s)", kind="vector", low=0.0, tune=(0.1, 100.0)),
         "gamma_viscous": Param(30.0, "Gamma for fv+, fv- of each joint (one or per joint); "
-                               "(N m s/rad/s) per (rad/s * rad/s)", kind="vector", low=0.0, tune=(0.5, 500.0)),
+                               "(N m s/rad/s) per (rad/s * rad/s)", kind="vector", low=0.0, tune=(1.0, 1000.0)),
         "gamma_coulomb": Param(10.0, "Gamma for fc+, fc- of each joint (one or per joint); "
-                               "(N m/s) per (rad/s)", kind="vector", low=0.0, tune=(1.0, 2000.0)),
+                               "(N m/s) per (rad/s)", kind="vector", low=0.0, tune=(0.3, 300.0)),
         "a0": Param("nominal", "initial estimate: 'nominal' (ArmInfo.nominal, eq. 4.2) or 'zero'",
                     kind="str", choices=("nominal", "zero")),
         "projection": Param("box", "keep a_hat in a box by clipping: 'box' (bounds below) or 'none'",

@@ -24,15 +24,23 @@ torque_rate_rms                N m/s      sqrt(mean ((tau[k+1] - tau[k]) / dt)^2
 recovery_time_s                s          per payload switch: time after the switch until |e| stays
                                           below max(2 x the pre-switch RMS error, 0.1 deg) for the
                                           rest of the segment; null if it never does
+mean_error_deg_last_period     deg        mean e over the last period (signed steady-state bias)
 =============================  =========  ==========================================================
 
-Run-level keys: ``status``, ``message``, ``t_end`` (s), ``diverged_at`` (s or null),
-``supervisor_duty`` (share of control periods with the telemetry "supervisor" on, when reported).
+Sign: e = q_ref - q, so e > 0 means the joint is behind (below) its reference.  Every metric above
+is >= 0 except ``mean_error_deg_last_period``, which keeps the sign of e.  For every metric but
+that one lower is better (the leaderboard ranks by it); for the signed bias, closer to 0 is better.
+:data:`JOINT_METRICS` holds the same table for programs (unit, sign, direction).
+
+Run-level keys: ``status`` (``ok``, ``diverged``, ``failed``), ``message``, ``t_end`` (s),
+``diverged_at`` (s or null: divergence and its time), ``supervisor_duty`` (share of control periods
+with the telemetry "supervisor" on, in [0, 1], when reported; lower is better), ``rows``.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -42,6 +50,43 @@ from runner.scenario import Scenario
 
 JOINTS = ("t1", "t2")
 TRANSIENT_S = 1.0
+
+
+@dataclass(frozen=True)
+class MetricInfo:
+    """How to read a metric: unit, sign ("nonneg" or "signed"), better ("lower", "zero" or "none")."""
+
+    unit: str
+    sign: str
+    better: str
+    doc: str
+
+
+#: Per-joint metrics (keys under ``t1`` and ``t2``), as in the module docstring.
+JOINT_METRICS: dict[str, MetricInfo] = {
+    "rms_error_deg": MetricInfo("deg", "nonneg", "lower", "RMS of e over the whole run"),
+    "max_error_deg": MetricInfo("deg", "nonneg", "lower", "max |e| over the whole run"),
+    "rms_error_deg_last_period": MetricInfo("deg", "nonneg", "lower", "RMS of e over the last reference period (steady state)"),
+    "rms_error_deg_after_transient": MetricInfo("deg", "nonneg", "lower", "RMS of e after the transient window"),
+    "max_error_deg_after_transient": MetricInfo("deg", "nonneg", "lower", "max |e| after the transient window"),
+    "ise": MetricInfo("rad^2 s", "nonneg", "lower", "integral of e^2"),
+    "iae": MetricInfo("rad s", "nonneg", "lower", "integral of |e|"),
+    "itae": MetricInfo("rad s^2", "nonneg", "lower", "integral of t |e|"),
+    "rms_torque": MetricInfo("N m", "nonneg", "lower", "RMS of the commanded torque"),
+    "max_torque": MetricInfo("N m", "nonneg", "lower", "peak |commanded torque|"),
+    "control_energy": MetricInfo("N^2 m^2 s", "nonneg", "lower", "integral of tau^2"),
+    "torque_total_variation": MetricInfo("N m", "nonneg", "lower", "total variation of tau (chattering)"),
+    "torque_rate_rms": MetricInfo("N m/s", "nonneg", "lower", "RMS rate of tau (chattering)"),
+    "recovery_time_s": MetricInfo("s", "nonneg", "lower", "per payload switch, time until |e| settles (a list; null: never)"),
+    "mean_error_deg_last_period": MetricInfo("deg", "signed", "zero", "mean e over the last reference period (bias)"),
+}
+
+#: Run-level metrics.
+RUN_METRICS: dict[str, MetricInfo] = {
+    "diverged_at": MetricInfo("s", "nonneg", "none", "time of divergence (null unless status is 'diverged')"),
+    "t_end": MetricInfo("s", "nonneg", "none", "last simulated time"),
+    "supervisor_duty": MetricInfo("1", "nonneg", "lower", "share of control periods with the supervisor on (null: not reported)"),
+}
 
 
 def _rms(x: np.ndarray) -> float:
@@ -119,6 +164,7 @@ def compute_metrics(result: SimResult, scenario: Scenario, transient_s: float = 
             "torque_total_variation": float(np.sum(np.abs(dtau))),
             "torque_rate_rms": _rms(dtau / dt),
             "recovery_time_s": recovery_times(t, edj, switches, t_stop),
+            "mean_error_deg_last_period": float(np.mean(edj[last])) if complete and np.any(last) else math.nan,
         }
     sup = result.telemetry.get("supervisor")
     out["supervisor_duty"] = float(np.mean(sup > 0.5)) if sup is not None and sup.size else None

@@ -64,7 +64,7 @@ def _readonly(x: Any, name: str, n: int | None = None) -> np.ndarray:
     return a
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class JointState:
     """Measured joint state, what a servo drive reports.
 
@@ -79,8 +79,16 @@ class JointState:
         object.__setattr__(self, "q", q)
         object.__setattr__(self, "qd", _readonly(self.qd, "JointState.qd", q.size))
 
+    @classmethod
+    def _trusted(cls, q: np.ndarray, qd: np.ndarray) -> JointState:
+        """Runner's fast path: q, qd already read-only float (n,) arrays owned by this state."""
+        obj = object.__new__(cls)
+        object.__setattr__(obj, "q", q)
+        object.__setattr__(obj, "qd", qd)
+        return obj
 
-@dataclass(frozen=True)
+
+@dataclass(frozen=True, slots=True)
 class Reference:
     """Desired trajectory at one instant.
 
@@ -96,6 +104,15 @@ class Reference:
         object.__setattr__(self, "q_m", q)
         object.__setattr__(self, "qd_m", _readonly(self.qd_m, "Reference.qd_m", q.size))
         object.__setattr__(self, "qdd_m", _readonly(self.qdd_m, "Reference.qdd_m", q.size))
+
+    @classmethod
+    def _trusted(cls, q_m: np.ndarray, qd_m: np.ndarray, qdd_m: np.ndarray) -> Reference:
+        """Runner's fast path: read-only float (n,) arrays."""
+        obj = object.__new__(cls)
+        object.__setattr__(obj, "q_m", q_m)
+        object.__setattr__(obj, "qd_m", qd_m)
+        object.__setattr__(obj, "qdd_m", qdd_m)
+        return obj
 
 
 @dataclass(frozen=True)

@@ -91,13 +91,23 @@ def reference(scenario: Scenario, t: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return r.amp * (1.0 - np.cos(r.w * t)), r.amp * r.w * np.sin(r.w * t), r.amp * r.w**2 * np.cos(r.w * t)
 
 
-class _Aborted(Exception):
-    pass
-
-
 def controller_label(controller: Any) -> str:
     name = getattr(controller, "name", "") or type(controller).__name__
     return f"controller '{name}' ({type(controller).__module__}.{type(controller).__qualname__})"
+
+
+class _Stop(Exception):
+    """Raised inside the control callback to end mj_step at once (divergence, failure, Ctrl-C)."""
+
+    def __init__(self, status: str, message: str, cause: BaseException | None = None) -> None:
+        super().__init__(message)
+        self.status, self.message, self.cause = status, message, cause
+
+
+def _readonly_rows(a: np.ndarray) -> np.ndarray:
+    a = np.ascontiguousarray(a, dtype=float)
+    a.flags.writeable = False
+    return a
 
 
 def simulate(
@@ -126,29 +136,34 @@ def simulate(
     sim_dt = float(scenario.sim_dt)
     label = controller_label(controller)
     timeout = update_timeout if update_timeout is not None else max(0.25, UPDATE_TIMEOUT_PERIODS * control_dt)
+    calls_per_step = 4 if scenario.integrator == "RK4" else 1
+    calls_per_period = spc * calls_per_step
+
+    # The reference, precomputed for every sample (read-only rows are handed to the controller).
+    t_all = np.arange(n_ctrl) * control_dt
+    ref_q, ref_qd, ref_qdd = (_readonly_rows(a) for a in reference(scenario, t_all))
 
     # Logged arrays, one row per control period.
-    t_log = np.zeros(n_ctrl)
     q_log = np.zeros((n_ctrl, n))
     qd_log = np.zeros((n_ctrl, n))
-    ref_log = np.zeros((3, n_ctrl, n))
     tau_log = np.zeros((n_ctrl, n))
     tau_app_log = np.zeros((n_ctrl, n))
-    taud_log = np.zeros((n_ctrl, n))
     mass_log = np.zeros(n_ctrl)
     tel_log: dict[str, np.ndarray] = {}
 
-    ref_fn = Reference_(scenario)
     rng = np.random.default_rng(scenario.seed)
     q_std = np.array(scenario.noise["q_std"], dtype=float)
     qd_std = np.array(scenario.noise["qd_std"], dtype=float)
     noisy = bool(np.any(q_std > 0) or np.any(qd_std > 0))
     limit = np.array(scenario.limits["torque"], dtype=float)
     limited = bool(np.any(np.isfinite(limit)))
+    lim0, lim1 = float(limit[0]), float(limit[1])
     delay = int(scenario.limits["control_delay"])
-    delay_buf = np.zeros((delay + 1, n))
+    delay_buf = [(0.0, 0.0)] * delay
     max_vel = float(scenario.max_velocity)
-    dof = plant.dof
+    if list(plant.dof) != [0, 1]:
+        raise RuntimeError("the loop assumes the arm's joints are dofs 0 and 1")
+    progress_every = max(1, int(round(0.1 / control_dt)))
 
     # Payload switches as physics-step indices: a switch at time ts acts from the first step at or
     # after ts (exactly at ts when ts is a multiple of sim_dt).
@@ -159,40 +174,70 @@ def simulate(
         controller.configure(plant.arm_info())
     controller.reset(0.0, JointState(d.qpos[plant.dof].copy(), d.qvel[plant.dof].copy()))
 
-    state = {"pending": False, "row": 0, "error": None, "ctrl_time": 0.0}
-    hold = [0.0, 0.0]
+    qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
+    row = 0  # next sample to take
+    countdown = 0  # callback calls until the next sample
+    ctrl_time = 0.0
+    half_dt = 0.5 * sim_dt
+    make_state = JointState._trusted
+    make_ref = Reference._trusted
+    update = controller.update
+    telemetry = controller.telemetry
+    perf = time.perf_counter
+    isfinite = math.isfinite
+    float64 = np.float64
+    ndarray = np.ndarray
 
     def sample(dd: mujoco.MjData) -> None:
-        row = state["row"]
-        t = row * control_dt
-        q = dd.qpos[dof].copy()
-        qd = dd.qvel[dof].copy()
+        nonlocal row, ctrl_time
+        if row >= n_ctrl:
+            return
+        t = t_all[row]
+        if warned:
+            raise _Stop("diverged", f"MuJoCo warning before t = {t:.4f} s: {warned[0]}")
+        if abs(dd.time - t) > half_dt:
+            # MuJoCo resets the data after a bad-state warning: time jumps back.
+            raise _Stop("diverged", f"MuJoCo reset the simulation (a bad-state warning) before t = {t:.4f} s")
+        q0, q1, v0, v1 = qpos[0], qpos[1], qvel[0], qvel[1]
+        if not (isfinite(q0) and isfinite(q1) and isfinite(v0) and isfinite(v1)):
+            raise _Stop("diverged", f"non-finite state at t = {t:.4f} s")
+        if abs(v0) > max_vel or abs(v1) > max_vel:
+            raise _Stop("diverged", f"joint velocity {max(abs(v0), abs(v1)):.3g} rad/s exceeds max_velocity = "
+                                    f"{max_vel:g} at t = {t:.4f} s")
+        q = qpos.copy()
+        qd = qvel.copy()
         q_log[row] = q
         qd_log[row] = qd
         if noisy:
-            q = q + rng.normal(0.0, 1.0, n) * q_std
-            qd = qd + rng.normal(0.0, 1.0, n) * qd_std
-        qm, qdm, qddm = ref_fn(t)
-        ref_log[0, row], ref_log[1, row], ref_log[2, row] = qm, qdm, qddm
-        t0 = time.perf_counter()
-        out = controller.update(t, control_dt, JointState(q, qd), Reference(qm, qdm, qddm))
-        tel = controller.telemetry()
-        elapsed = time.perf_counter() - t0
-        state["ctrl_time"] += elapsed
+            q += rng.normal(0.0, 1.0, n) * q_std
+            qd += rng.normal(0.0, 1.0, n) * qd_std
+        q.flags.writeable = False
+        qd.flags.writeable = False
+        t0 = perf()
         try:
-            tau = np.asarray(out, dtype=float)
-        except (TypeError, ValueError):
-            raise _Aborted(f"{label} returned {type(out).__name__}, expected an array of {n} torques (N m)") from None
-        if tau.shape != (n,):
-            raise _Aborted(f"{label} returned torques of shape {tau.shape}, expected ({n},)")
-        if not np.all(np.isfinite(tau)):
-            raise _Aborted(f"{label} returned non-finite torques {tau.tolist()} at t = {t:.4f} s")
+            out = update(t, control_dt, make_state(q, qd), make_ref(ref_q[row], ref_qd[row], ref_qdd[row]))
+            tel = telemetry()
+        except KeyboardInterrupt:
+            raise
+        except BaseException as exc:  # noqa: BLE001 - any failure of the plug-in ends its run
+            raise _Stop("failed", f"{label} raised {type(exc).__name__}: {exc}", exc) from None
+        elapsed = perf() - t0
+        ctrl_time += elapsed
+        if type(out) is ndarray and out.dtype == float64 and out.shape == (2,):
+            tau = out
+        else:
+            try:
+                tau = np.asarray(out, dtype=float)
+            except (TypeError, ValueError):
+                raise _Stop("failed", f"{label} returned {type(out).__name__}, expected an array of {n} torques (N m)") from None
+            if tau.shape != (n,):
+                raise _Stop("failed", f"{label} returned torques of shape {tau.shape}, expected ({n},)")
+        u0, u1 = float(tau[0]), float(tau[1])
+        if not (isfinite(u0) and isfinite(u1)):
+            raise _Stop("failed", f"{label} returned non-finite torques {[u0, u1]} at t = {t:.4f} s")
         if elapsed > timeout:
-            raise _Aborted(
-                f"{label} took {elapsed:.3f} s for one update at t = {t:.4f} s, far longer than its control "
-                f"period {control_dt:g} s (limit {timeout:g} s)"
-            )
-        t_log[row] = t
+            raise _Stop("failed", f"{label} took {elapsed:.3f} s for one update at t = {t:.4f} s, far longer than "
+                                  f"its control period {control_dt:g} s (limit {timeout:g} s)")
         tau_log[row] = tau
         mass_log[row] = plant.payload_mass
         if tel:
@@ -202,133 +247,102 @@ def simulate(
             for k, arr in tel_log.items():
                 if k in tel:
                     arr[row] = tel[k]
-        applied = tau
         if delay:
-            delay_buf[:-1] = delay_buf[1:]
-            delay_buf[-1] = tau
-            applied = delay_buf[0]
+            delay_buf.append((u0, u1))
+            u0, u1 = delay_buf.pop(0)
         if limited:
-            applied = np.clip(applied, -limit, limit)
-        tau_app_log[row] = applied
-        hold[0], hold[1] = float(applied[0]), float(applied[1])
-        td = plant.disturbance(t)
-        taud_log[row] = td
-        state["row"] = row + 1
-
-    d0, d1 = int(dof[0]), int(dof[1])
-    a0, a1 = plant._dist_amp
-    w, ph = plant._dist_w, plant._dist_phase
-    ctrl = d.ctrl
-    applied_frc = d.qfrc_applied
+            u0 = min(max(u0, -lim0), lim0)
+            u1 = min(max(u1, -lim1), lim1)
+        tau_app_log[row, 0] = u0
+        tau_app_log[row, 1] = u1
+        ctrl[0] = u0  # held by MuJoCo until the next sample (zero-order hold)
+        ctrl[1] = u1
+        if progress is not None and row % progress_every == 0:
+            progress(t)
+        row += 1
 
     def control_cb(mm: mujoco.MjModel, dd: mujoco.MjData) -> None:
-        if state["pending"]:
-            state["pending"] = False
-            try:
-                sample(dd)
-            except BaseException as exc:  # noqa: BLE001 - reported by the loop after the step
-                state["error"] = exc
-                hold[0] = hold[1] = 0.0
-        ctrl[0] = hold[0]
-        ctrl[1] = hold[1]
-        s = math.sin(w * dd.time + ph)
-        applied_frc[d0] = a0 * s
-        applied_frc[d1] = a1 * s
+        nonlocal countdown
+        if countdown:
+            countdown -= 1
+            return
+        countdown = calls_per_period - 1
+        sample(dd)
+
+    warned: list[str] = []
+
+    def on_warning(text: str) -> None:  # MuJoCo's warning hook: remembered, acted on at the next sample
+        warned.append(str(text).strip())
 
     status, message = "ok", ""
-    result_rows = 0
-    next_progress = 0.1
-    warning_types = list(range(len(d.warning)))
+    n_steps = n_ctrl * spc
+    bounds = sorted({s for s, _ in switches if 0 < s < n_steps} | {n_steps})
+    warning_types = range(len(d.warning))
+    ctrl[:] = 0.0
+    previous_warning_hook = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(on_warning)
     mujoco.set_mjcb_passive(plant.passive)
     mujoco.set_mjcb_control(control_cb)
     try:
         step = 0
         sw = 0
-        for _row in range(n_ctrl):
-            state["pending"] = True
-            end = step + spc
-            while step < end:
-                while sw < len(switches) and switches[sw][0] <= step:
-                    plant.set_payload(switches[sw][1])
-                    sw += 1
-                seg_end = min(end, switches[sw][0]) if sw < len(switches) else end
-                if seg_end <= step:
-                    seg_end = end
-                mujoco.mj_step(m, d, nstep=seg_end - step)
-                step = seg_end
-            err = state["error"]
-            if err is not None:
-                if isinstance(err, KeyboardInterrupt):
-                    raise err
-                status = "failed"
-                message = str(err) if isinstance(err, _Aborted) else f"{label} raised {type(err).__name__}: {err}"
-                result_rows = state["row"]
-                break
-            result_rows = state["row"]
-            qp, qv = d.qpos, d.qvel
-            if not (math.isfinite(qp[d0]) and math.isfinite(qp[d1]) and math.isfinite(qv[d0]) and math.isfinite(qv[d1])):
-                status, message = "diverged", f"non-finite state at t = {d.time:.4f} s"
-                break
-            if abs(qv[d0]) > max_vel or abs(qv[d1]) > max_vel:
-                status = "diverged"
-                message = f"joint velocity {max(abs(qv[d0]), abs(qv[d1])):.3g} rad/s exceeds max_velocity = {max_vel:g} at t = {d.time:.4f} s"
-                break
+        for end in bounds:
+            while sw < len(switches) and switches[sw][0] <= step:
+                plant.set_payload(switches[sw][1])
+                sw += 1
+            mujoco.mj_step(m, d, nstep=end - step)
+            step = end
             for i in warning_types:
-                if d.warning[i].number:
-                    status = "diverged"
-                    message = f"MuJoCo warning {mujoco.mjtWarning(i).name} at t = {d.time:.4f} s"
-                    break
-            if status != "ok":
-                break
-            if progress is not None and d.time >= next_progress:
-                progress(d.time)
-                next_progress += 0.1
+                if d.warning[i].number or warned:
+                    what = warned[0] if warned else mujoco.mjtWarning(i).name
+                    raise _Stop("diverged", f"MuJoCo warning before t = {d.time:.4f} s: {what}")
+    except _Stop as stop:
+        status, message = stop.status, stop.message
     except KeyboardInterrupt as exc:
-        result_rows = state["row"]
         exc.result = _make_result(  # type: ignore[attr-defined]
-            result_rows, t_log, q_log, qd_log, ref_log, tau_log, tau_app_log, taud_log, mass_log, tel_log, scenario,
-            "failed", "interrupted (Ctrl-C)", float(d.time), time.perf_counter() - wall0, state["ctrl_time"],
+            row, t_all, q_log, qd_log, (ref_q, ref_qd, ref_qdd), tau_log, tau_app_log, mass_log, tel_log,
+            plant, "failed", "interrupted (Ctrl-C)", float(d.time), time.perf_counter() - wall0, ctrl_time,
         )
         raise
     finally:
         mujoco.set_mjcb_control(None)
         mujoco.set_mjcb_passive(None)
+        mujoco.set_mju_user_warning(previous_warning_hook)
     return _make_result(
-        result_rows, t_log, q_log, qd_log, ref_log, tau_log, tau_app_log, taud_log, mass_log, tel_log, scenario,
-        status, message, float(d.time), time.perf_counter() - wall0, state["ctrl_time"],
+        row, t_all, q_log, qd_log, (ref_q, ref_qd, ref_qdd), tau_log, tau_app_log, mass_log, tel_log,
+        plant, status, message, float(d.time), time.perf_counter() - wall0, ctrl_time,
     )
 
 
 def _make_result(
     rows: int,
-    t_log: np.ndarray,
+    t_all: np.ndarray,
     q_log: np.ndarray,
     qd_log: np.ndarray,
-    ref_log: np.ndarray,
+    refs: tuple[np.ndarray, np.ndarray, np.ndarray],
     tau_log: np.ndarray,
     tau_app_log: np.ndarray,
-    taud_log: np.ndarray,
     mass_log: np.ndarray,
     tel_log: Mapping[str, np.ndarray],
-    scenario: Scenario,
+    plant: Plant,
     status: str,
     message: str,
     t_end: float,
     wall: float,
     ctrl_time: float,
 ) -> SimResult:
-    t = t_log[:rows].copy()
-    qref, qdref, qddref = (ref_log[i, :rows].copy() for i in range(3))
+    t = t_all[:rows].copy()
+    dist = np.outer(np.sin(plant._dist_w * t + plant._dist_phase), plant._dist_amp)
     return SimResult(
         t=t,
         q=q_log[:rows].copy(),
         qd=qd_log[:rows].copy(),
-        qref=qref,
-        qdref=qdref,
-        qddref=qddref,
+        qref=refs[0][:rows].copy(),
+        qdref=refs[1][:rows].copy(),
+        qddref=refs[2][:rows].copy(),
         tau=tau_log[:rows].copy(),
         tau_applied=tau_app_log[:rows].copy(),
-        tau_d=taud_log[:rows].copy(),
+        tau_d=dist,
         payload_mass=mass_log[:rows].copy(),
         telemetry={k: v[:rows].copy() for k, v in tel_log.items()},
         status=status,

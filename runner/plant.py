@@ -111,6 +111,8 @@ class Plant:
         self._dist_amp = (float(dist["amplitude"][0]), float(dist["amplitude"][1]))
         self._dist_w = 2.0 * math.pi * float(dist["frequency_hz"])
         self._dist_phase = math.radians(float(dist["phase_deg"]))
+        self._disturbed = any(a != 0.0 for a in self._dist_amp)
+        self._views_of: mujoco.MjData | None = None
 
     # -- set-up -------------------------------------------------------------------------------
 
@@ -168,11 +170,27 @@ class Plant:
         self.payload_mass = mass
 
     def passive(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
-        """mjcb_passive: the asymmetric remainder of the friction law, added to qfrc_passive."""
+        """mjcb_passive, the plant's own forces at every physics step (every RK4 stage at its time).
+
+        Adds the asymmetric remainder of the friction law to qfrc_passive and writes the external
+        disturbance tau_d(t) to qfrc_applied.  Hot path: plain floats, cached array views.
+        """
+        if d is not self._views_of:
+            self._bind_views(d)
         d0, d1 = self._d0, self._d1
-        v0, v1 = d.qvel[d0], d.qvel[d1]
-        d.qfrc_passive[d0] -= self._dv[0] * abs(v0) + self._off[0]
-        d.qfrc_passive[d1] -= self._dv[1] * abs(v1) + self._off[1]
+        qvel, qfrc = self._qvel, self._qfrc_passive
+        qfrc[d0] -= self._dv[0] * abs(qvel[d0]) + self._off[0]
+        qfrc[d1] -= self._dv[1] * abs(qvel[d1]) + self._off[1]
+        if self._disturbed:
+            s = math.sin(self._dist_w * d.time + self._dist_phase)
+            self._qfrc_applied[d0] = self._dist_amp[0] * s
+            self._qfrc_applied[d1] = self._dist_amp[1] * s
+
+    def _bind_views(self, d: mujoco.MjData) -> None:
+        self._views_of = d
+        self._qvel = d.qvel
+        self._qfrc_passive = d.qfrc_passive
+        self._qfrc_applied = d.qfrc_applied
 
     def disturbance(self, t: float) -> tuple[float, float]:
         """tau_d(t) = amplitude sin(2 pi f t + phase), N m per joint."""

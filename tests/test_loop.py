@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import mujoco
@@ -58,8 +59,8 @@ def test_controller_called_once_per_control_period_with_measured_state_only():
         assert isinstance(state, JointState) and isinstance(ref, Reference)
     # No accelerations, no simulator: the state has exactly q and qd, read-only.
     st = ctl.calls[3][2]
-    assert set(vars(st)) == {"q", "qd"}
-    assert set(vars(ctl.calls[3][3])) == {"q_m", "qd_m", "qdd_m"}
+    assert {f.name for f in dataclasses.fields(st)} == {"q", "qd"} and not hasattr(st, "__dict__")
+    assert {f.name for f in dataclasses.fields(ctl.calls[3][3])} == {"q_m", "qd_m", "qdd_m"}
     with pytest.raises(ValueError):
         st.q[0] = 1.0
     np.testing.assert_array_equal(np.array([c[2].q for c in ctl.calls]), res.q)

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import csv
 import hashlib
-import io
 import json
 import os
 from collections.abc import Mapping, Sequence
@@ -82,12 +81,10 @@ def timeseries_columns(result: SimResult) -> tuple[list[str], np.ndarray]:
 def write_timeseries_csv(path: Path, result: SimResult) -> None:
     """timeseries.csv: header row, one row per control period, values with full precision (repr)."""
     header, table = timeseries_columns(result)
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(header)
-    for row in table:
-        w.writerow([repr(float(v)) for v in row])
-    atomic_write_text(path, buf.getvalue())
+    lines = [",".join(header)]
+    lines += [",".join(map(repr, row)) for row in table.tolist()]
+    lines.append("")
+    atomic_write_text(path, "\n".join(lines))
 
 
 def read_timeseries_csv(path: Path) -> dict[str, np.ndarray]:

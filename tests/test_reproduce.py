@@ -1,0 +1,146 @@
+"""tt3000 reproduce (short durations) and replay: recording, report and figures against the runs' own files."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from runner.cli import main
+from runner.recording import read_timeseries_csv
+from runner.reproduce import ENTRIES, VARIANTS, _fmt, plan
+
+DURATION = 1.0
+
+
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory):
+    out = tmp_path_factory.mktemp("repro") / "out"
+    code = main(["reproduce", "--out", str(out), "--set", f"duration={DURATION}", "--workers", "2", "--no-progress"])
+    assert code == 0
+    return out
+
+
+def rrd_columns(path: Path) -> tuple[dict[str, np.ndarray], int]:
+    """Every scalar entity of the recording as (time, value) arrays, read back with rerun's RrdReader."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(str(path))
+    series: dict[str, list] = {}
+    for chunk in reader.stream().to_chunks():
+        batch = chunk.to_record_batch()
+        names = batch.schema.names
+        if "Scalars:scalars" not in names or "sim_time" not in names:
+            continue
+        t = batch.column("sim_time").cast("int64").to_numpy(zero_copy_only=False) * 1e-9
+        vals = np.array([v[0] if v is not None and len(v) else np.nan for v in batch.column("Scalars:scalars").to_pylist()])
+        series.setdefault(str(chunk.entity_path), []).append((t, vals))
+    out = {}
+    for k, parts in series.items():
+        t = np.concatenate([p[0] for p in parts])
+        v = np.concatenate([p[1] for p in parts])
+        order = np.argsort(t, kind="stable")
+        out[k] = np.column_stack([t[order], v[order]])
+    return out, len(reader.blueprints())
+
+
+def test_every_run_has_its_outputs(reproduced):
+    for spec in plan():
+        d = reproduced / "runs" / spec.run_id
+        assert {p.name for p in d.iterdir()} >= {"config.json", "timeseries.csv", "metrics.json", "recording.rrd"}, d
+        assert json.loads((d / "config.json").read_text())["scenario"]["duration"] == DURATION
+    assert len(plan()) == len(ENTRIES) * len(VARIANTS)
+
+
+def test_recording_holds_every_run_with_the_csv_values_and_a_blueprint(reproduced):
+    cols, n_blueprints = rrd_columns(reproduced / "reproduce.rrd")
+    assert n_blueprints == 1
+    for spec in plan():
+        ts = read_timeseries_csv(reproduced / "runs" / spec.run_id / "timeseries.csv")
+        base = f"/runs/{spec.run_id}"
+        for j in ("t1", "t2"):
+            actual = cols[f"{base}/position/{j}/actual"]
+            np.testing.assert_allclose(actual[:, 0], ts["t"], atol=1e-9)
+            np.testing.assert_allclose(actual[:, 1], np.degrees(ts[f"q_{j}"]), rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(cols[f"{base}/position/{j}/desired"][:, 1], np.degrees(ts[f"qref_{j}"]), atol=1e-12)
+            np.testing.assert_allclose(cols[f"{base}/error/{j}"][:, 1], np.degrees(ts[f"qref_{j}"] - ts[f"q_{j}"]), atol=1e-12)
+            np.testing.assert_allclose(cols[f"{base}/torque/{j}"][:, 1], ts[f"tau_{j}"], atol=1e-12)
+        np.testing.assert_allclose(cols[f"{base}/payload/mass"][:, 1], ts["payload_mass"], atol=0)
+    # the adaptive controllers' telemetry panels exist
+    assert any(k.startswith("/runs/iafc__paper/telemetry/V_e") for k in cols)
+    assert any(k.startswith("/runs/slotine_li__paper/telemetry/") for k in cols)
+
+
+def test_rerun_verifies_the_recording(reproduced):
+    exe = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+    r = subprocess.run([exe, "rrd", "verify", str(reproduced / "reproduce.rrd")], capture_output=True, text=True,
+                       timeout=120, env={**os.environ, "RERUN_ANALYTICS": "0"})
+    assert r.returncode == 0, r.stderr
+
+
+def test_report_numbers_are_the_runs_metrics(reproduced):
+    report = (reproduced / "report.md").read_text()
+    for variant in VARIANTS:
+        section = report.split(f"### {variant}:")[1].split("###")[0]
+        for e in ENTRIES:
+            row = next(line for line in section.splitlines() if line.startswith(f"| {e.key} |"))
+            cells = [c.strip() for c in row.strip("|").split("|")]
+            m = json.loads((reproduced / "runs" / f"{e.key}__{variant}" / "metrics.json").read_text())
+            expected = [m["t1"]["rms_error_deg"], m["t1"]["max_error_deg"], m["t1"]["rms_error_deg_last_period"],
+                        m["t2"]["rms_error_deg"], m["t2"]["max_error_deg"], m["t2"]["rms_error_deg_last_period"],
+                        m["t1"]["rms_torque"], m["t2"]["rms_torque"], m["t1"]["max_torque"], m["t2"]["max_torque"]]
+            assert cells[1].startswith(m["status"])
+            for got, want in zip(cells[2:], expected):
+                if want is None:
+                    assert got == "n/a"
+                else:
+                    assert float(got) == pytest.approx(want, rel=5e-3, abs=5e-4), (e.key, variant)
+    assert "holds" in report or "does not hold" in report or "mixed" in report
+    for claim in ("Transient", "Steady-state", "Magnitude of the control torque", "mass variation", "Theorem 1"):
+        assert claim in report
+    assert "Figure 4.2" in report and "erratum" in report.lower()
+    # the claim rows quote the same numbers as the metrics
+    m_i = json.loads((reproduced / "runs" / "iafc__paper" / "metrics.json").read_text())
+    m_s = json.loads((reproduced / "runs" / "slotine_li__paper" / "metrics.json").read_text())
+    line = next(l for l in report.splitlines() if l.startswith("| Steady-state errors"))
+    assert f"IAFC {_fmt(m_i['t1']['rms_error_deg_last_period'])} vs Slotine-Li {_fmt(m_s['t1']['rms_error_deg_last_period'])}" in line
+
+
+def test_figures_written(reproduced):
+    names = {p.name for p in (reproduced / "figures").iterdir()}
+    for fig in ("4_3", "4_4", "4_5", "4_6", "4_7", "4_8"):
+        assert any(n.startswith(f"fig{fig}_") and n.endswith(".png") for n in names), fig
+
+
+def test_replay_headless_summarises(reproduced, capsys, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert main(["replay", str(reproduced / "reproduce.rrd")]) == 0
+    out = capsys.readouterr().out
+    assert "no display" in out and "/runs/iafc__paper/position/t1/actual" in out
+    m = re.search(r"sim_time ([0-9.]+) \.\. ([0-9.]+) s", out)
+    assert m and float(m.group(1)) == 0.0 and float(m.group(2)) == pytest.approx(DURATION - 0.001, abs=1e-6)
+
+
+def test_replay_bad_file_exit_2(tmp_path, capsys):
+    assert main(["replay", str(tmp_path / "missing.rrd")]) == 2
+    bad = tmp_path / "bad.rrd"
+    bad.write_bytes(b"not a recording")
+    assert main(["replay", str(bad)]) == 2
+    assert "not a readable rerun recording" in capsys.readouterr().err
+
+
+def test_reproduce_refuses_a_non_empty_out_dir(tmp_path, capsys):
+    (tmp_path / "x").mkdir()
+    (tmp_path / "x" / "f").write_text("keep me")
+    assert main(["reproduce", "--out", str(tmp_path / "x"), "--set", "duration=0.1"]) == 2
+    assert (tmp_path / "x" / "f").read_text() == "keep me"
+    assert main(["reproduce", "--out", str(tmp_path / "y"), "--set", "durationn=0.1"]) == 2
+    assert not (tmp_path / "y").exists()

@@ -1,7 +1,9 @@
 """Run many experiments in parallel processes, with a progress line of runs and simulated time.
 
-MuJoCo's callbacks are process-global, so parallel runs are processes ('spawn' context: each worker
-imports MuJoCo afresh and shares nothing).  A run is a plain dict (picklable), so workers build
+MuJoCo's callbacks are process-global, so parallel runs are processes.  They come from a
+'forkserver' (a clean server process that imports MuJoCo and the runner once, then forks each
+worker: no threads of the parent are inherited and a worker starts in milliseconds), or 'spawn'
+where forkserver does not exist.  A run is a plain dict (picklable), so workers build
 their own model from it.
 """
 
@@ -43,6 +45,18 @@ def _init_worker(queue: Any) -> None:
     import os
 
     os.environ.setdefault("MUJOCO_GL", "disable")
+
+
+PRELOAD = ["runner.experiment", "runner.parallel", "controllers.base"]
+
+
+def worker_context() -> Any:
+    """The multiprocessing context for workers: forkserver with the runner preloaded, else spawn."""
+    if "forkserver" in mp.get_all_start_methods():
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(PRELOAD)
+        return ctx
+    return mp.get_context("spawn")
 
 
 def run_one(spec: dict[str, Any], out_root: str | None, record: bool, keep_result: bool) -> dict[str, Any]:
@@ -138,7 +152,7 @@ def run_many(
             if bar:
                 bar.update(s.run_id, r.get("duration", 0.0), finished=True)
         return [results[s.run_id] for s in specs]
-    ctx = mp.get_context("spawn")
+    ctx = worker_context()
     queue = ctx.Queue()
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(queue,)) as pool:
         pending = {pool.submit(run_one, s.as_dict(), root, record, keep_result): s for s in specs}

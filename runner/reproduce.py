@@ -426,7 +426,7 @@ def build_report(specs: list[RunSpec], results: Mapping[str, dict[str, Any]], ov
               "3. The study's error dynamics print A with rows [Kp Kv]; a stable A needs [-Kp -Kv] (used here).",
               "4. Theorem 1 does not follow from its lemmas; it is tested above on equal terms, not assumed.",
               "5. The disturbance tau_d = 100 sin(2 pi t) N m is applied to both joints (the study does not say which).",
-              "6. No sample rate is given in the study: control runs at 1 kHz with zero-order hold, physics at 2 kHz.",
+              "6. No sample rate is given in the study: control runs at 1 kHz with zero-order hold, physics (RK4) at 1 kHz.",
               "", "## Files", "",
               "- `reproduce.rrd`: all runs (entity tree `runs/<run>/`), blueprint like Figures 4.3-4.8: open with "
               "`tt3000 replay reproduce.rrd` or `rerun reproduce.rrd`.",

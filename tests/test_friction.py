@@ -94,9 +94,10 @@ def test_moves_above_breakaway(joint, constant_torque):
     assert _rest_drift(joint, 1.2 * fcp, constant_torque) > 0.05
 
 
-def test_friction_acts_at_physics_rate():
-    """The passive callback runs at every physics step, also between control samples."""
-    sc = load_scenario("paper", {"sim_dt": 0.00025, "control_dt": 0.002, "duration": 0.01})
+@pytest.mark.parametrize("integrator", ["Euler", "RK4"])
+def test_friction_acts_at_physics_rate(integrator):
+    """The passive callback runs at every physics step (every RK4 stage), also between control samples."""
+    sc = load_scenario("paper", {"sim_dt": 0.00025, "control_dt": 0.002, "duration": 0.01, "integrator": integrator})
     plant = Plant(sc)
     plant.reset()
     calls = []
@@ -110,5 +111,9 @@ def test_friction_acts_at_physics_rate():
         mujoco.mj_step(plant.model, plant.data, nstep=40)
     finally:
         mujoco.set_mjcb_passive(None)
-    np.testing.assert_allclose(np.diff(calls), sc.sim_dt, atol=1e-12)
-    assert len(calls) == 40
+    h = sc.sim_dt
+    if integrator == "Euler":
+        np.testing.assert_allclose(calls, np.arange(40) * h, atol=1e-12)
+    else:  # stages at t, t + h/2, t + h/2, t + h
+        expected = (np.arange(40)[:, None] * h + np.array([0.0, 0.5, 0.5, 1.0]) * h).ravel()
+        np.testing.assert_allclose(calls, expected, atol=1e-12)

@@ -101,7 +101,7 @@ def test_disturbance_is_a_plant_force_at_physics_rate():
     np.testing.assert_allclose(res.tau_d, expected, atol=1e-9)
     # The commanded torque does not contain it: the controller never sees tau_d.
     # Physics check: a zero-torque arm at rest, disturbed on T2 only, accelerates as M^-1 tau_d.
-    sc2 = load_scenario("paper", {"duration": 0.002, "sim_dt": 0.0001, "control_dt": 0.001,
+    sc2 = load_scenario("paper", {"duration": 0.002, "sim_dt": 0.0001, "control_dt": 0.001, "integrator": "Euler",
                                   "disturbance.amplitude": [0.0, 300.0], "disturbance.phase_deg": 90.0,
                                   "plant.friction_scale": [0.0, 0.0], "reference.kind": "hold"})
     plant = Plant(sc2)
@@ -247,12 +247,17 @@ def test_other_integrators_sample_once_per_period(integrator):
     assert res.status == "ok" and len(ctl.calls) == 500
 
 
-def test_halving_sim_dt_changes_paper_metrics_by_less_than_one_percent():
-    keys = ("rms_error_deg", "max_error_deg", "rms_error_deg_last_period", "rms_torque", "max_torque")
+@pytest.mark.parametrize("spec", ["pd", "slotine_li", "iafc"])
+def test_halving_sim_dt_changes_paper_metrics_by_less_than_one_percent(spec):
+    from runner.registry import instantiate
+
+    keys = ("rms_error_deg", "max_error_deg", "rms_error_deg_last_period", "rms_error_deg_after_transient",
+            "rms_torque", "max_torque")
+    base = load_scenario("paper")
     out = []
-    for dt in (0.0005, 0.00025):
+    for dt in (base.sim_dt, base.sim_dt / 2):
         sc = load_scenario("paper", {"sim_dt": dt})
-        out.append(compute_metrics(simulate(sc, PD()), sc))
+        out.append(compute_metrics(simulate(sc, instantiate(spec)[0]), sc))
     for j in ("t1", "t2"):
         for k in keys:
             assert out[0][j][k] == pytest.approx(out[1][j][k], rel=0.01), (j, k)

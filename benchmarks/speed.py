@@ -1,0 +1,184 @@
+"""A benchmark of the benchmark: what one run costs, measured in one run of this script.
+
+    python benchmarks/speed.py [--repeats 7] [--json benchmarks/speed.json]
+
+Medians over repeats, the cases interleaved (so a slow moment of a busy machine spreads over all of
+them).  Absolute seconds depend on the machine; the ratios printed at the end hold across machines
+and are checked against the project's targets:
+
+* the loop with a zero-torque controller costs at most 2x raw stepping of the same simulated time
+  (raw stepping: ``mj_step(m, d, nstep=N)`` of the model with its friction, i.e. the plant's passive
+  callback installed);
+* an IAFC run of ``paper`` costs at most 3x the PD run; Slotine-Li at most 2x;
+* writing the recording adds at most 10 % to a run (a run: simulation and its outputs
+  config.json, timeseries.csv, metrics.json);
+* 2 workers finish a sweep of 8 runs at least 1.7x faster than 1.
+
+Exit code 0 when every target is met, 1 otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("MUJOCO_GL", "disable")
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from runner.experiment import execute, geometry, prepare, versions  # noqa: E402
+from runner.loop import simulate  # noqa: E402
+from runner.parallel import RunSpec, run_many  # noqa: E402
+from runner.plant import Plant  # noqa: E402
+from runner.recording import write_run_recording  # noqa: E402
+from runner.registry import discover, instantiate  # noqa: E402
+from runner.scenario import load_scenario  # noqa: E402
+
+
+class ZeroTorque:
+    """Returns zero torque; the loop's own cost."""
+
+    name = "zero"
+
+    def configure(self, arm: Any) -> None:
+        self._tau = np.zeros(arm.n)
+
+    def reset(self, t: float, state: Any) -> None:
+        pass
+
+    def update(self, t: float, dt: float, state: Any, ref: Any) -> np.ndarray:
+        return self._tau
+
+    def telemetry(self) -> dict[str, float]:
+        return {}
+
+
+def time_raw(scenario: Any) -> float:
+    plant = Plant(scenario)
+    plant.reset()
+    n = scenario.n_control * scenario.steps_per_control
+    mujoco.set_mjcb_passive(plant.passive)
+    try:
+        t0 = time.perf_counter()
+        mujoco.mj_step(plant.model, plant.data, nstep=n)
+        return time.perf_counter() - t0
+    finally:
+        mujoco.set_mjcb_passive(None)
+
+
+def time_run(scenario: Any, make: Any) -> float:
+    controller = make()
+    t0 = time.perf_counter()
+    res = simulate(scenario, controller)
+    elapsed = time.perf_counter() - t0
+    if res.status != "ok":
+        raise SystemExit(f"benchmark run failed: {res.status} {res.message}")
+    return elapsed
+
+
+def time_outputs(scenario: Any, tmp: Path) -> tuple[float, float]:
+    """(run with its outputs but no recording, writing the recording alone)."""
+    prep = prepare("pd", {}, scenario)
+    t0 = time.perf_counter()
+    result, _ = execute(prep, tmp / "run", record=False)
+    run = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    write_run_recording(tmp / "run" / "recording.rrd", result, geometry(prep.plant), prep.config())
+    return run, time.perf_counter() - t0
+
+
+def time_sweep(workers: int, tmp: Path, k: int) -> float:
+    specs = [RunSpec(f"run{i}", "pd", {}, "paper", {"seed": i}) for i in range(8)]
+    out = tmp / f"sweep-{workers}-{k}"
+    t0 = time.perf_counter()
+    results = run_many(specs, out, workers=workers, record=False, show_progress=False)
+    elapsed = time.perf_counter() - t0
+    if any(r["status"] != "ok" for r in results):
+        raise SystemExit("benchmark sweep had a failing run")
+    return elapsed
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--json", default="benchmarks/speed.json", help="where to write the results")
+    args = ap.parse_args(argv)
+
+    scenario = load_scenario("paper")
+    available = discover()
+    controllers = {"pd": "pd", "computed_torque": "computed_torque", "slotine_li": "slotine_li", "iafc": "iafc"}
+    missing = [c for c in controllers if c not in available or available[c].cls is None]
+    if missing:
+        raise SystemExit(f"controllers not installed: {', '.join(missing)}")
+
+    times: dict[str, list[float]] = {}
+
+    def add(key: str, value: float) -> None:
+        times.setdefault(key, []).append(value)
+
+    with tempfile.TemporaryDirectory() as tmpdir:
+        tmp = Path(tmpdir)
+        # warm-up: imports, caches, the forkserver
+        time_run(scenario, ZeroTorque)
+        time_sweep(2, tmp, -1)
+        for k in range(args.repeats):
+            add("raw mj_step (model with its friction)", time_raw(scenario))
+            add("run, zero-torque controller", time_run(scenario, ZeroTorque))
+            for key, spec in controllers.items():
+                add(f"run, {key}", time_run(scenario, lambda spec=spec: instantiate(spec)[0]))
+            run, rec = time_outputs(scenario, tmp)
+            add("run with outputs, pd (no recording)", run)
+            add("writing recording.rrd, pd", rec)
+            if k < max(3, args.repeats // 2):
+                add("sweep of 8 pd runs, 1 worker", time_sweep(1, tmp, k))
+                add("sweep of 8 pd runs, 2 workers", time_sweep(2, tmp, k))
+
+    med = {k: statistics.median(v) for k, v in times.items()}
+    ratios = [
+        ("zero-torque loop / raw stepping", med["run, zero-torque controller"] / med["raw mj_step (model with its friction)"], "<=", 2.0),
+        ("IAFC run / PD run", med["run, iafc"] / med["run, pd"], "<=", 3.0),
+        ("Slotine-Li run / PD run", med["run, slotine_li"] / med["run, pd"], "<=", 2.0),
+        ("recording added to a run", med["writing recording.rrd, pd"] / med["run with outputs, pd (no recording)"], "<=", 0.10),
+        ("sweep speed-up, 2 workers vs 1", med["sweep of 8 pd runs, 1 worker"] / med["sweep of 8 pd runs, 2 workers"], ">=", 1.7),
+    ]
+    print(f"paper scenario: {scenario.duration:g} s simulated, sim_dt {scenario.sim_dt:g} s, control_dt {scenario.control_dt:g} s; "
+          f"median of {args.repeats} repeats")
+    print(f"{'case':46} {'median (s)':>11} {'min (s)':>9}")
+    for k, v in times.items():
+        print(f"{k:46} {statistics.median(v):11.4f} {min(v):9.4f}")
+    print()
+    print(f"{'ratio':36} {'measured':>9} {'target':>9}")
+    ok = True
+    for name, value, op, target in ratios:
+        passed = value <= target if op == "<=" else value >= target
+        ok &= passed
+        shown = f"{value * 100:.1f} %" if "recording" in name else f"{value:.2f}x"
+        tshown = f"{op} {target * 100:.0f} %" if "recording" in name else f"{op} {target:g}x"
+        print(f"{name:36} {shown:>9} {tshown:>9}  {'ok' if passed else 'MISSED'}")
+    out = {
+        "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "python": sys.version.split()[0]},
+        "versions": versions(),
+        "repeats": args.repeats,
+        "median_s": med,
+        "all_s": times,
+        "ratios": {name: {"value": value, "target": f"{op} {target}", "ok": (value <= target if op == "<=" else value >= target)}
+                   for name, value, op, target in ratios},
+    }
+    path = Path(args.json)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=2) + "\n")
+    print(f"\nwritten {path}")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

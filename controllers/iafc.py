@@ -1,0 +1,675 @@
+"""Indirect Adaptive Fuzzy Controller (IAFC) of the reference study (PAPER.md, sections 2.1-2.5, appendix).
+
+The plant is written qdd = F(q, qd) + G(q) tau with F = -M^-1 (h + friction) and G = M^-1.  F_hat is a
+bank of n fuzzy systems of (q, qd), G_hat an n x n bank of fuzzy systems of q (controllers.fuzzy,
+eq. 3.5), both linear in their consequents: F_hat_i = phi_f,i . xi_f(q, qd), G_hat_ij = phi_g,ij . xi_g(q).
+
+Control law (eq. 3.6, 3.12), with E = q_m - q and X = (e1, e1_dot, e2, e2_dot)::
+
+    tau_c = G_hat^-1 [ -F_hat + qdd_m + Kv E_dot + Kp E ],     tau = tau_c + tau_s
+
+P solves A^T P + P A = -Q (eq. 3.9) with A_i = [[0, 1], [-Kp_i, -Kv_i]] (PAPER.md erratum 3: the printed
+A has the wrong sign); with the study's gains each block is [[117.78, 2], [2, 0.0556]].
+s = B^T P X (s_i = X^T P B_i = 2 e_i + 0.0556 e_i_dot here) and V_e = X^T P X / 2.
+
+Adaptive laws (eq. 3.24, 3.25), integrated with forward Euler at the control period dt::
+
+    phi_f,i  <-  phi_f,i  - dt gamma_i s_i xi_f(q, qd)
+    phi_g,ij <-  phi_g,ij - dt alpha_i s_i tau_c,j xi_g(q)
+
+then the constraint sets are restored (eq. 3.28, 3.29 in discrete time, "Projection" below).  Torques
+are clipped to ArmInfo.torque_limit where it is finite.
+
+Design decisions (the paper leaves them open; each is a parameter and is tested in tests/test_iafc.py)
+----------------------------------------------------------------------------------------------------
+
+Designer knowledge.  ArmInfo.nominal is eq. 4.2, whose M is indefinite for |q2| < 25.4 deg (erratum 1),
+so its inverse G does not exist on the paper's own path.  The controller regularises it physically:
+``M_reg(q) = M_nominal(q) + diag(J1, J2)``, rotor inertias J >= 0 of least sum J1 + J2 such that the
+smallest eigenvalue of M_reg is at least ``nominal_lambda_min`` over the T2 range of ArmInfo.q_range.
+The default 0.02 kg m^2 is a rule of thumb (about a tenth of eq. 4.2's M22 = 0.204, the order of a
+geared drive's reflected rotor inertia), deliberately not the simulator's value, and on the safe side:
+a smaller floor gives a larger G_hat, a softer loop (G G_hat^-1 <= 1).  For eq. 4.2 over +-145 deg it
+gives J1 = 0, J2 = 0.039 kg m^2; M_reg^-1 is then within 10 % of the simulated arm's G for q2 > 45 deg
+and 50 % too large at q2 = 0.  Everything below uses M_reg, never the simulator.
+
+Bounds (appendix, A.3) over the operating range: q2 over ArmInfo.q_range (361 points), |qd_i| <=
+ArmInfo.qd_max_i (a 9 x 9 grid, corners included), payload 0 and ArmInfo.payload_rating::
+
+    G^u = (1 + bound_margin) max ||M_reg^-1||_2        (spectral norm; 75.0 here)
+    G_l = min lambda_min(M_reg^-1) / (1 + bound_margin)   (0.259 here)
+    F^u = (1 + bound_margin) max |M_reg^-1 (h + friction)| + G^u |disturbance_bound|   (6318 rad/s^2 here)
+
+with bound_margin = 0.5 by default (a factor 1.5 each way).  The study's 100 N m disturbance is not in
+F^u unless ``disturbance_bound`` says so: the designer does not know it (then Lemma 1's premise
+|F| <= F^u fails and the supervisor is a best effort).
+
+Supervisory control (A.3).  I* = 1 iff V_e > V_bar.  The printed law takes the sign of each s_i
+separately; for a coupled G that does not make s^T G tau_s positive (this arm's G has large
+off-diagonal terms: a test shows a state where the printed law raises V_e).  The default
+``supervisor = "vector"`` is the same bound in a form that is right for any symmetric positive definite G::
+
+    tau_s = I* kappa s / |s|,   kappa = G_l^-1 [ |F_hat| + F^u + |G_hat tau_c| + G^u |tau_c| ]   (2-norms)
+
+so that s^T G tau_s >= kappa G_l |s| dominates the worst case of eq. A.2.  ``supervisor = "sign"`` is
+the printed law, ``"off"`` disables it.  Sampled at 1 kHz the bound is enormous (kappa is thousands of
+N m) and a bang-bang term of that size overshoots in one period (a test shows the uncapped law
+diverging on the MuJoCo plant); kappa is therefore capped at
+``kappa <= supervisor_rate |s| / (dt G^u p_vv)`` (p_vv the largest velocity entry P[2i+1, 2i+1]), which
+limits the change of s that tau_s causes in one control period to supervisor_rate |s| even if G were
+as large as G^u (default 1.0).  ``supervisor_rate = 0`` removes the cap (the continuous-time law).
+V_bar = 2 by default: V_e = 2 is a single-joint error of 0.18 rad (10.5 deg) at zero velocity error.
+The supervisor is then a safety net: on during the initial transient (V_e(0) = 73.6 from the study's
+q(0) = (0.5, 1.0) rad), off in normal tracking once learnt (V_e < 0.1).
+
+Projection (3.28, 3.29) in discrete time: after each Euler step every row phi_f,i is put back into
+the ball |phi_f,i| <= M_f and every row phi_g,i (its n x R_g consequents) into |phi_g,i| <= M_g.  For F
+that is the Euclidean projection onto the ball (the discrete form of removing the outward radial
+component on the boundary).  Defaults: M_f = sqrt(R_f) F^u, M_g = sqrt(n R_g) G^u (a fuzzy system
+whose consequents are the bounded function's values at the rule centres satisfies them).
+
+Invertibility of G_hat.  Write Theta_l for the n x n matrix of the consequents of rule l of G_hat
+(Theta_l,ij = phi_g,ij,l); then G_hat(q) = sum_l xi_g,l(q) Theta_l, a convex combination (xi >= 0,
+sum xi = 1).  The controller keeps the symmetric part of every Theta_l at eigenvalues >= g_floor
+(default G_l, which the true G satisfies, so the constraint set contains it): then sym(G_hat) >=
+g_floor I everywhere, so G_hat is invertible, |G_hat^-1| <= 1 / g_floor and
+cond(G_hat) <= sqrt(n) M_g / g_floor.  This is the matrix form of Wang's g_hat >= epsilon.  After each
+step, rules that violate it get the Frobenius-nearest correction (their symmetric part's low
+eigenvalues lifted to g_floor; the antisymmetric part is untouched); if the norm projection is then
+needed, the row is pulled toward the anchor Theta_l = g_floor I (which satisfies both constraints)
+just far enough, so both constraints hold exactly after every step.  The checks are cheap: the row
+norms are tracked in O(1) and the floor slack of each rule by Weyl's inequality, and the exact
+projections run only when a bound may be crossed.
+
+Linguistic prior (``prior = "nominal"``, default): the rules of thumb a robot engineer has for this arm,
+evaluated at the rule centres: (1) the inertia is M_reg (eq. 4.2 made physical, above), without
+payload; (2) friction opposes motion with the identified eq. 4.2 law (FrictionLaw.torque, which is 0
+at qd = 0); (3) Coriolis and centrifugal terms as eq. 4.2; (4) nothing is known of the disturbance;
+(5) with vertical axes nothing depends on the base angle q1 (see the sets below).  So the consequents
+of rule l are F_hat_l = -M_reg^-1(q2_l) [h(q_l, qd_l) + friction(qd_l)] and G_hat_l = M_reg^-1(q2_l),
+with (q_l, qd_l) the rule's centre.  ``prior = "none"``: zero knowledge beyond the bounds the study
+allows the designer: phi_f = 0 and every Theta_l = sqrt(G_l G^u) I (= 4.41 I here), the geometric
+middle of the bounds: invertible, isotropic, inside both constraint sets.
+
+Fuzzy sets, for the ``paper`` scenario (q_m spans [0, 1.05] rad on T1 and [0, 1.57] rad on T2, the
+reference velocities reach 3.3 and 4.9 rad/s): centres evenly from q_low = (-0.2, -0.2) to q_high =
+(1.3, 1.8) rad (0.2 rad beyond the reference) and over +-qd_span = +-5 rad/s, sigma = one spacing.
+F_hat: sets (q1, q2, qd1, qd2) = (1, 5, 5, 5), 125 rules; G_hat: (q1, q2) = (1, 7), 7 rules.  One set
+on q1 is rule of thumb (5): the input stays, and more sets on it are a parameter (with 5 sets, 625
+rules, the paper scenario ends at 0.68 / 0.74 deg instead of 0.25 / 0.26 deg: the same learning
+spread over more rules).  Beyond the outermost centres the basis tends to the edge rule (constant).
+
+Adaptation gains.  The printed gamma = alpha = 5 are the preset ``gains = "paper"``.  Tuned on
+``paper`` (10 s, default sets) over gamma in {1e4, 3e4, 1e5, 3e5, 1e6, 3e6} x alpha in {0, 2, 5, 20,
+100}, scored by the last-period and after-transient RMS errors and the largest torque after 1 s:
+gamma = 3e5 is the largest half-decade at least 10x below divergence (3e6 diverges with the
+supervisor off, 1e7 with it; 1e6 and 3e6 give 4-10 kN m spikes in the initial transient); alpha = 5
+as printed gives the smoothest torque with it (alpha = 20: smaller after-transient error, 2.5x larger
+torque spikes after 1 s).  G_hat's law is scaled by tau_c (tens of N m), F_hat's is not: with a
+normalised basis the printed gamma moves a consequent by ~5 x 0.02 x 0.1 rad/s^2 per second against
+the thousands it must travel to learn the disturbance.  Measured (tt3000 run, 10 s, last-period RMS
+t1 / t2): default 0.25 / 0.26 deg, gains = "paper" 4.5 / 8.2 deg, prior = "none" 0.19 / 0.22 deg.  On
+this scenario the eq.-4.2 prior does not help once learning acts; without learning it does: on the
+disturbance-free case (5 s) gamma = alpha = 0 gives 1.4 / 3.8 deg with the prior and 6.5 / 6.5 deg
+without, the defaults 0.40 / 0.34 and 0.34 / 0.35 deg.
+
+Cost: one update is ~25-35 us (one vectorised membership pass for both bases, outer products, plain
+floats for the n = 2 arithmetic, no Python loop over rules).  Nothing here imports mujoco; the
+controller is deterministic.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar
+
+import numpy as np
+from scipy.linalg import solve_continuous_lyapunov
+from scipy.optimize import minimize_scalar
+
+from controllers.base import ArmInfo, ConfigError, ControllerBase, ControllerError, JointState, NominalModel, Param, Reference
+from controllers.fuzzy import FuzzyGrid, SharedBasis
+
+__all__ = ["IAFC", "DesignerModel", "lyapunov_P"]
+
+
+# -- designer model: eq. 4.2 made physical ------------------------------------------------------------
+
+
+def _inv2(m11: np.ndarray, m12: np.ndarray, m22: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    det = m11 * m22 - m12 * m12
+    return m22 / det, -m12 / det, m11 / det
+
+
+def _eig2(a: np.ndarray, b: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues (low, high) of symmetric 2 x 2 matrices [[a, b], [b, d]] (vectorised)."""
+    half = 0.5 * (a + d)
+    r = np.sqrt((0.5 * (a - d)) ** 2 + b * b)
+    return half - r, half + r
+
+
+class DesignerModel:
+    """The designer's physical model: eq. 4.2 (ArmInfo.nominal) plus rotor inertias diag(J1, J2).
+
+    J1, J2 >= 0 (kg m^2) of least sum J1 + J2 such that lambda_min(M_reg(q2)) >= lambda_min over q2_range.
+    All methods are vectorised: q2 (N,), qd (N, 2).
+    """
+
+    def __init__(self, nominal: NominalModel, lambda_min: float, q2_range: tuple[float, float]) -> None:
+        self.nominal = nominal
+        self.lambda_min = float(lambda_min)
+        lo, hi = max(float(q2_range[0]), -math.pi), min(float(q2_range[1]), math.pi)
+        self.q2_grid = np.linspace(lo, hi, 361)
+        self.J1, self.J2 = self._armature(self.q2_grid)
+
+    def _entries(self, q2: np.ndarray, payload: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        nm = self.nominal.with_payload(payload) if payload else self.nominal
+        c = np.cos(q2)
+        return nm.a1 + 2.0 * nm.a3 * c, nm.a2 + nm.a3 * c, np.full_like(c, nm.a4)
+
+    def _armature(self, q2: np.ndarray) -> tuple[float, float]:
+        m11, m12, m22 = self._entries(q2)
+        lam = self.lambda_min
+        need1 = max(0.0, float(np.max(lam - m11)))  # > 0 only if M11 itself is below the floor somewhere
+        j1_lo = need1 + 1e-9
+
+        def j2_of(j1: float) -> float:
+            return max(0.0, float(np.max(m12 * m12 / (m11 + j1 - lam) - m22 + lam)))
+
+        res = minimize_scalar(lambda j: j + j2_of(j), bounds=(j1_lo, j1_lo + 10.0), method="bounded",
+                              options={"xatol": 1e-10})
+        j1 = float(res.x) if (res.x + j2_of(res.x)) < (j1_lo + j2_of(j1_lo)) else j1_lo
+        if need1 == 0.0 and j1 <= 1e-8:
+            j1 = 0.0
+        j2 = j2_of(max(j1, 1e-12))
+        # a hair of slack so that the floor holds after rounding
+        return j1, j2 + 1e-12
+
+    def mass_entries(self, q2: np.ndarray, payload: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """M_reg entries (m11, m12, m22) at q2 (N,), kg m^2."""
+        m11, m12, m22 = self._entries(np.asarray(q2, dtype=float), payload)
+        return m11 + self.J1, m12, m22 + self.J2
+
+    def mass_matrix(self, q2: float, payload: float = 0.0) -> np.ndarray:
+        m11, m12, m22 = self.mass_entries(np.array([q2]), payload)
+        return np.array([[m11[0], m12[0]], [m12[0], m22[0]]])
+
+    def G(self, q2: np.ndarray, payload: float = 0.0) -> np.ndarray:
+        """M_reg^-1 at q2 (N,), (N, 2, 2)."""
+        g11, g12, g22 = _inv2(*self.mass_entries(q2, payload))
+        return np.stack([np.stack([g11, g12], -1), np.stack([g12, g22], -1)], -2)
+
+    def F(self, q2: np.ndarray, qd: np.ndarray, payload: float = 0.0) -> np.ndarray:
+        """-M_reg^-1 (h + friction) at q2 (N,), qd (N, 2): (N, 2) rad/s^2."""
+        q2 = np.asarray(q2, dtype=float)
+        qd = np.asarray(qd, dtype=float)
+        nm = self.nominal.with_payload(payload) if payload else self.nominal
+        s = np.sin(q2)
+        h = np.stack([-nm.a3 * (2.0 * qd[:, 0] * qd[:, 1] + qd[:, 1] ** 2) * s, nm.a3 * qd[:, 0] ** 2 * s], -1)
+        rhs = h + self.nominal.friction.torque(qd)
+        return -np.einsum("nij,nj->ni", self.G(q2, payload), rhs)
+
+
+def lyapunov_P(kp: np.ndarray, kv: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """P with A^T P + P A = -Q for the block-diagonal A_i = [[0, 1], [-Kp_i, -Kv_i]] (erratum 3), (2n, 2n)."""
+    n = kp.size
+    A = np.zeros((2 * n, 2 * n))
+    for i in range(n):
+        A[2 * i, 2 * i + 1] = 1.0
+        A[2 * i + 1, 2 * i] = -kp[i]
+        A[2 * i + 1, 2 * i + 1] = -kv[i]
+    P = solve_continuous_lyapunov(A.T, -Q)
+    return 0.5 * (P + P.T)
+
+
+# -- the controller -----------------------------------------------------------------------------------
+
+
+class IAFC(ControllerBase):
+    """Indirect adaptive fuzzy control (eq. 3.6, 3.12, 3.24-3.29, A.3) with a linguistic prior."""
+
+    name = "iafc"
+    description = "indirect adaptive fuzzy control (the study's IAFC): fuzzy F_hat, G_hat, supervisor, projection"
+    params: ClassVar[dict[str, Param]] = {
+        "kp": Param(500.0, "Kp, 1/s^2 (one or per joint), > 0", kind="vector", low=1e-9, tune=(50.0, 5000.0)),
+        "kv": Param(45.0, "Kv, 1/s (one or per joint), > 0", kind="vector", low=1e-9, tune=(5.0, 150.0)),
+        "Q": Param((2000.0, 1.0, 2000.0, 1.0), "diagonal of Q (2n entries, > 0) of A^T P + P A = -Q",
+                   kind="list", low=1e-12),
+        "gamma": Param(3.0e5, "adaptation gain gamma_i of F_hat, eq. 3.24 (one or per joint), >= 0",
+                       kind="vector", low=0.0, tune=(1.0, 1e7)),
+        "alpha": Param(5.0, "adaptation gain alpha_i of G_hat, eq. 3.25 (one or per joint), >= 0", kind="vector", low=0.0,
+                       tune=(0.1, 1e4)),
+        "prior": Param("nominal", "initial consequents: 'nominal' (rules of thumb through eq. 4.2) or 'none'",
+                       kind="str", choices=("nominal", "none")),
+        "sets_f": Param((1.0, 5.0, 5.0, 5.0), "sets per input of F_hat: q1, q2, qd1, qd2 (integers >= 1)",
+                        kind="list", low=1.0, high=25.0),
+        "sets_g": Param((1.0, 7.0), "sets per input of G_hat: q1, q2 (integers >= 1)", kind="list", low=1.0,
+                        high=41.0),
+        "q_low": Param((-0.2, -0.2), "lowest set centre on q, rad (one or per joint)", kind="vector"),
+        "q_high": Param((1.3, 1.8), "highest set centre on q, rad (one or per joint)", kind="vector"),
+        "qd_span": Param(5.0, "set centres on qd span [-qd_span, qd_span], rad/s (one or per joint), > 0",
+                         kind="vector", low=1e-6),
+        "width": Param(1.0, "Gaussian width sigma as a multiple of the centre spacing", low=0.05, high=10.0),
+        "V_bar": Param(2.0, "supervisor threshold: on while V_e = X^T P X / 2 > V_bar", low=0.0),
+        "supervisor": Param("vector", "supervisory control: 'vector' (default), 'sign' (A.3 as printed) or 'off'",
+                            kind="str", choices=("vector", "sign", "off")),
+        "supervisor_rate": Param(1.0, "cap on kappa: change of s per period <= rate |s| (0: no cap)", low=0.0,
+                                 high=2.0),
+        "bound_margin": Param(0.5, "relative margin on the bounds F^u, G^u, 1/G_l", low=0.0, high=100.0),
+        "nominal_lambda_min": Param(0.02, "eigenvalue floor of the regularised nominal M, kg m^2", low=1e-6,
+                                    high=10.0),
+        "disturbance_bound": Param(0.0, "external torque the bound F^u allows for, N m (one or per joint)",
+                                   kind="vector", low=0.0),
+        "M_f": Param(0.0, "bound on |phi_f,i| (0: sqrt(R_f) F^u)", low=0.0),
+        "M_g": Param(0.0, "bound on |phi_g,i| (0: sqrt(n R_g) G^u)", low=0.0),
+        "g_floor": Param(0.0, "floor on the eigenvalues of sym(Theta_l), 1/(kg m^2) (0: G_l)", low=0.0),
+    }
+    presets: ClassVar[dict[str, dict[str, Any]]] = {"paper": {"gamma": 5.0, "alpha": 5.0}}
+
+    def __init__(self, **params: Any) -> None:
+        super().__init__(**params)
+        self._tel: dict[str, Any] = {}
+
+    # -- configuration ------------------------------------------------------------------------
+
+    def _sets(self, key: str, n_expected: int) -> tuple[int, ...]:
+        v = self.p[key]
+        if len(v) != n_expected:
+            raise ConfigError(f"parameter '{key}': expected {n_expected} integers (one per input), got {len(v)}")
+        if any(float(k) != int(k) for k in v):
+            raise ConfigError(f"parameter '{key}': expected integers, got {list(v)}")
+        return tuple(int(k) for k in v)
+
+    def configure(self, arm: ArmInfo) -> None:
+        super().configure(arm)
+        n = arm.n
+        if n != 2 or arm.nominal.n != 2:
+            raise ConfigError(f"IAFC: written for the two-link arm of eq. 4.2 (n = 2), got n = {n}")
+        self.n = n
+        self.kp = self.vector("kp", n)
+        self.kv = self.vector("kv", n)
+        qdiag = np.array(self.p["Q"], dtype=float)
+        if qdiag.size != 2 * n:
+            raise ConfigError(f"parameter 'Q': expected {2 * n} diagonal entries (e1, e1_dot, e2, e2_dot), got {qdiag.size}")
+        self.Q = np.diag(qdiag)
+        self.gamma = self.vector("gamma", n)
+        self.alpha = self.vector("alpha", n)
+        sets_f = self._sets("sets_f", 2 * n)
+        sets_g = self._sets("sets_g", n)
+        q_lo, q_hi = self.vector("q_low", n), self.vector("q_high", n)
+        if np.any(q_hi <= q_lo):
+            raise ConfigError(f"parameters 'q_low', 'q_high': need q_low < q_high per joint, got {q_lo.tolist()}, {q_hi.tolist()}")
+        qd_span = self.vector("qd_span", n)
+
+        # Lyapunov matrix (3.9), erratum 3.
+        self.P = lyapunov_P(self.kp, self.kv, self.Q)
+        self._pblocks = tuple((float(self.P[2 * i, 2 * i]), float(self.P[2 * i, 2 * i + 1]),
+                               float(self.P[2 * i + 1, 2 * i + 1])) for i in range(n))
+        self.PB = np.ascontiguousarray(self.P[:, 1::2])  # (2n, n): s = X @ PB = B^T P X
+        self.p_vv = float(np.max(np.diag(self.P)[1::2]))
+
+        # Fuzzy systems.
+        self.fz_f = FuzzyGrid(np.concatenate([q_lo, -qd_span]), np.concatenate([q_hi, qd_span]), sets_f, self.p["width"])
+        self.fz_g = FuzzyGrid(q_lo, q_hi, sets_g, self.p["width"])
+        R_f, R_g = self.fz_f.n_rules, self.fz_g.n_rules
+
+        # Designer model and bounds.
+        self.model = DesignerModel(arm.nominal, self.p["nominal_lambda_min"], tuple(arm.q_range[1]))
+        self._derive_bounds(arm)
+        self.M_f = self.p["M_f"] or math.sqrt(R_f) * self.F_u
+        self.M_g = self.p["M_g"] or math.sqrt(n * R_g) * self.G_u
+        self.g_floor = self.p["g_floor"] or self.G_l
+        if self.g_floor * math.sqrt(n * R_g) >= self.M_g:
+            raise ConfigError(
+                f"parameters 'g_floor', 'M_g': the floor g_floor = {self.g_floor:g} needs M_g > g_floor sqrt(n R_g) = "
+                f"{self.g_floor * math.sqrt(n * R_g):g}, got M_g = {self.M_g:g}"
+            )
+        self._anchor = np.zeros((n, n, R_g))
+        for i in range(n):
+            self._anchor[i, i, :] = self.g_floor
+
+        # Initial consequents (linguistic prior), kept inside the constraint sets.
+        self.phi_f_init, self.phi_g_init = self._prior(self.p["prior"])
+        self._project_f(self.phi_f_init)
+        self._project_g(self.phi_g_init)
+
+        # Preallocated state and work arrays.
+        self.phi_f = self.phi_f_init.copy()
+        self.phi_g = self.phi_g_init.copy()
+        self._x_f = np.zeros(2 * n)
+        self._dphi_f = np.zeros((n, R_f))
+        self._dphi_g = np.zeros((n, n, R_g))
+        self._coef_g = np.zeros((n, n))
+        self._tmp_g = np.zeros(R_g)
+        self._mode = self.p["supervisor"]
+        self._V_bar = self.p["V_bar"]
+        self._rate = self.p["supervisor_rate"]
+        self._cf = np.zeros(n)
+        self._cf_col = self._cf[:, None]
+        # Both bases in one vectorised pass; the views below read the bank's fixed xi buffers.
+        self._bank = SharedBasis([self.fz_f, self.fz_g], [tuple(range(2 * n)), tuple(range(n))])
+        self._xi_f_row = self._bank.xi[0][None, :]
+        self._xi_g_row = self._bank.xi[1][None, None, :]
+        self._coef_g3 = self._coef_g[:, :, None]
+        self._kp = tuple(self.kp.tolist())
+        self._kv = tuple(self.kv.tolist())
+        self._gamma = tuple(self.gamma.tolist())
+        self._alpha = tuple(self.alpha.tolist())
+        # Exact checks start when a tracked squared norm is within 1e-6 of its bound.
+        self._near_f2 = (self.M_f * (1.0 - 1e-6)) ** 2
+        self._near_g2 = (self.M_g * (1.0 - 1e-6)) ** 2
+        self._limit = np.asarray(arm.torque_limit, dtype=float)
+        self._limited = bool(np.any(np.isfinite(self._limit)))
+        self._zero_tel()
+
+    def _derive_bounds(self, arm: ArmInfo) -> None:
+        mdl, margin = self.model, 1.0 + self.p["bound_margin"]
+        q2 = mdl.q2_grid
+        qd_max = np.asarray(arm.qd_max, dtype=float)
+        v = np.linspace(-1.0, 1.0, 9)
+        V1, V2 = np.meshgrid(v * qd_max[0], v * qd_max[1], indexing="ij")
+        qd_box = np.stack([V1.ravel(), V2.ravel()], -1)
+        g_hi, g_lo, f_hi = 0.0, math.inf, 0.0
+        for payload in (0.0, float(arm.payload_rating)):
+            m11, m12, m22 = mdl.mass_entries(q2, payload)
+            lam_lo, lam_hi = _eig2(m11, m12, m22)
+            g_hi = max(g_hi, float(np.max(1.0 / lam_lo)))
+            g_lo = min(g_lo, float(np.min(1.0 / lam_hi)))
+            Q2 = np.repeat(q2, qd_box.shape[0])
+            QD = np.tile(qd_box, (q2.size, 1))
+            f_hi = max(f_hi, float(np.max(np.linalg.norm(mdl.F(Q2, QD, payload), axis=1))))
+        self.G_u = margin * g_hi
+        self.G_l = g_lo / margin
+        d = self.vector("disturbance_bound", self.n)
+        self.F_u = margin * f_hi + g_hi * float(np.linalg.norm(d))
+
+    def _prior(self, kind: str) -> tuple[np.ndarray, np.ndarray]:
+        n, R_f, R_g = self.n, self.fz_f.n_rules, self.fz_g.n_rules
+        if kind == "none":
+            phi_f = np.zeros((n, R_f))
+            phi_g = np.zeros((n, n, R_g))
+            g0 = math.sqrt(self.G_l * self.G_u)
+            for i in range(n):
+                phi_g[i, i, :] = g0
+            return phi_f, phi_g
+        cf = self.fz_f.rule_centres()  # (R_f, 2n): q1, q2, qd1, qd2
+        phi_f = self.model.F(cf[:, 1], cf[:, n:]).T.copy()  # (n, R_f)
+        cg = self.fz_g.rule_centres()  # (R_g, n)
+        phi_g = np.ascontiguousarray(np.moveaxis(self.model.G(cg[:, 1]), 0, -1))  # (n, n, R_g)
+        return phi_f, phi_g
+
+    # -- constraint sets ------------------------------------------------------------------------
+
+    def _project_f(self, phi_f: np.ndarray) -> list[float]:
+        """|phi_f,i| <= M_f per row (Euclidean projection onto the ball), in place; the squared row norms after."""
+        sq = np.einsum("ij,ij->i", phi_f, phi_f)
+        lim2 = self.M_f * self.M_f
+        if np.any(sq > lim2):
+            scale = np.where(sq > lim2, self.M_f * (1.0 - 1e-12) / np.sqrt(np.maximum(sq, lim2)), 1.0)
+            phi_f *= scale[:, None]
+            sq = np.einsum("ij,ij->i", phi_f, phi_f)
+        return sq.tolist()
+
+    def _floor_g(self, phi_g: np.ndarray, idx: np.ndarray | None = None) -> tuple[bool, np.ndarray]:
+        """Lift the symmetric part of the rules' Theta_l to eigenvalues >= g_floor, in place.
+
+        idx: the rules to check (None: all).  Returns whether anything changed and the smallest
+        eigenvalue of each checked sym(Theta_l) afterwards.  The correction is the Frobenius-nearest
+        one: S_l = sym(Theta_l) = sum_k lambda_k P_k (spectral projectors P_k) gets
+        sum_k max(g_floor - lambda_k, 0) P_k added; the antisymmetric part stays.  For n = 2 the
+        projectors are closed form, P_low = (S - lambda_high I) / (lambda_low - lambda_high).
+        """
+        eps = self.g_floor
+        flat = phi_g.reshape(4, -1)  # rows: Theta_00, Theta_01, Theta_10, Theta_11 of every rule
+        T = flat if idx is None else flat[:, idx]
+        a, d = T[0], T[3]
+        b = 0.5 * (T[1] + T[2])
+        half = 0.5 * (a + d)
+        r = np.hypot(0.5 * (a - d), b)
+        lo = half - r
+        bad = lo < eps
+        if not bad.any():
+            return False, lo
+        # Lift both eigenvalues to at least the target: S + l_lo P_lo + l_hi P_hi with
+        # P_lo = (S - lambda_hi I) / (lambda_lo - lambda_hi) = (r I - (S - half I)) / (2 r), P_hi = I - P_lo.
+        target = eps * (1.0 + 1e-12)  # a hair above the floor, so rounding never leaves it below
+        l_lo = np.where(bad, target - lo, 0.0)
+        l_hi = np.maximum(target - (half + r), 0.0)
+        dl = l_lo - l_hi
+        k = np.where(r > 0.0, 0.5 * dl / np.where(r > 0.0, r, 1.0), 0.0)  # dl / (2 r); S = lambda I: no split
+        # correction = 0.5 (l_lo + l_hi) I - k (S - half I)
+        mean = 0.5 * (l_lo + l_hi)
+        corr = np.empty((4, lo.size))
+        corr[0] = mean - k * (a - half)
+        corr[3] = mean - k * (d - half)
+        corr[1] = -k * b
+        corr[2] = corr[1]
+        if idx is None:
+            flat += corr
+            T = flat
+        else:
+            flat[:, idx] += corr
+            T = flat[:, idx]
+        a, d = T[0], T[3]
+        b = 0.5 * (T[1] + T[2])
+        return True, 0.5 * (a + d) - np.hypot(0.5 * (a - d), b)
+
+    def _project_g(self, phi_g: np.ndarray) -> None:
+        """Put phi_g into the constraint set (every sym(Theta_l) >= g_floor I, |phi_g,i| <= M_g), in place."""
+        self._floor_g(phi_g)
+        self._norm_g(phi_g, np.einsum("ij,ij->i", phi_g.reshape(self.n, -1), phi_g.reshape(self.n, -1)))
+
+    def _norm_g(self, phi_g: np.ndarray, sq: np.ndarray) -> float:
+        """Restore |phi_g,i| <= M_g (sq: the squared row norms) keeping the floor; returns the factor t applied.
+
+        phi_g is pulled toward the anchor (g_floor I per rule, inside both sets) along the segment: the
+        floor set is convex, so every point of the segment keeps the floor; t in (0, 1] is the largest
+        with |anchor_i + t (phi_i - anchor_i)| <= M_g for every row i.  lambda_min is concave, so each
+        rule's floor slack afterwards is at least t times its slack before.
+        """
+        lim2 = self.M_g * self.M_g
+        if not np.any(sq > lim2):
+            return 1.0
+        n = self.n
+        rows = phi_g.reshape(n, -1)
+        anc = self._anchor.reshape(n, -1)
+        t = 1.0
+        for i in range(n):
+            if sq[i] <= lim2:
+                continue
+            dlt = rows[i] - anc[i]
+            a2 = float(dlt @ dlt)
+            b1 = float(anc[i] @ dlt)
+            c0 = float(anc[i] @ anc[i]) - lim2
+            ti = (-b1 + math.sqrt(max(b1 * b1 - a2 * c0, 0.0))) / a2
+            t = min(t, ti * (1.0 - 1e-12))
+        phi_g[...] = self._anchor + t * (phi_g - self._anchor)
+        return t
+
+    def _restore_g(self, cand: np.ndarray | None) -> None:
+        """Run time: floor on the candidate rules (None: all), then the norm bound; refresh the trackers."""
+        phi_g = self.phi_g
+        changed, lo = self._floor_g(phi_g, cand)
+        if cand is None:
+            self._slack_l = lo - self.g_floor
+        else:
+            self._slack_l[cand] = lo - self.g_floor
+        rows = phi_g.reshape(self.n, -1)
+        sq = np.einsum("ij,ij->i", rows, rows) if changed or cand is None or max(self._ng2) > self._near_g2 else None
+        if sq is not None:
+            t = self._norm_g(phi_g, sq)
+            if t < 1.0:
+                np.maximum(self._slack_l, 0.0, out=self._slack_l)
+                self._slack_l *= t
+                sq = np.einsum("ij,ij->i", rows, rows)
+            self._ng2 = sq.tolist()
+
+    # -- run time --------------------------------------------------------------------------------
+
+    def _sync(self) -> None:
+        """Recompute the tracked squared row norms and the floor slacks exactly from the consequents."""
+        n = self.n
+        self._nf2 = np.einsum("ij,ij->i", self.phi_f, self.phi_f).tolist()
+        pg = self.phi_g.reshape(n, -1)
+        self._ng2 = np.einsum("ij,ij->i", pg, pg).tolist()
+        a = self.phi_g[0, 0]
+        d = self.phi_g[1, 1]
+        b = 0.5 * (self.phi_g[0, 1] + self.phi_g[1, 0])
+        self._slack_l = _eig2(a, b, d)[0] - self.g_floor
+        self._since_sync = 0
+
+    def _zero_tel(self) -> None:
+        n = self.n
+        self._sync()
+        self._tel = {
+            "V_e": 0.0,
+            "supervisor": 0.0,
+            "tau_c": np.zeros(n),
+            "tau_s": np.zeros(n),
+            "phi_f_norm": np.sqrt(self._nf2),
+            "phi_g_norm": np.sqrt(self._ng2),
+            "cond_G_hat": 1.0,
+        }
+
+    def reset(self, t: float, state: JointState) -> None:
+        if self.arm is None:
+            raise ControllerError("IAFC.reset: call configure(arm) first")
+        self.phi_f[...] = self.phi_f_init
+        self.phi_g[...] = self.phi_g_init
+        self._project_f(self.phi_f)
+        self._project_g(self.phi_g)
+        self._zero_tel()
+
+    def G_hat(self, q: np.ndarray) -> np.ndarray:
+        """G_hat(q) with the current consequents, (n, n)."""
+        return self.phi_g @ self.fz_g.basis(np.asarray(q, dtype=float))
+
+    def F_hat(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """F_hat(q, qd) with the current consequents, (n,) rad/s^2."""
+        return self.phi_f @ self.fz_f.basis(np.concatenate([np.asarray(q, float), np.asarray(qd, float)]))
+
+    def update(self, t: float, dt: float, state: JointState, ref: Reference) -> np.ndarray:
+        # Scalar arithmetic for the n = 2 quantities; numpy only on the consequent arrays.
+        q0, q1 = state.q.tolist()
+        qd0, qd1 = state.qd.tolist()
+        if not (math.isfinite(q0) and math.isfinite(q1) and math.isfinite(qd0) and math.isfinite(qd1)):
+            raise ControllerError(f"IAFC: non-finite joint state q = {[q0, q1]}, qd = {[qd0, qd1]} at t = {t:.4f} s")
+        qm0, qm1 = ref.q_m.tolist()
+        qdm0, qdm1 = ref.qd_m.tolist()
+        qddm0, qddm1 = ref.qdd_m.tolist()
+        e0, e1 = qm0 - q0, qm1 - q1
+        ed0, ed1 = qdm0 - qd0, qdm1 - qd1
+        (pee0, pev0, pvv0), (pee1, pev1, pvv1) = self._pblocks
+        s0 = pev0 * e0 + pvv0 * ed0
+        s1 = pev1 * e1 + pvv1 * ed1
+        V_e = 0.5 * (pee0 * e0 * e0 + 2.0 * pev0 * e0 * ed0 + pvv0 * ed0 * ed0
+                     + pee1 * e1 * e1 + 2.0 * pev1 * e1 * ed1 + pvv1 * ed1 * ed1)
+
+        x_f = self._x_f
+        x_f[0], x_f[1], x_f[2], x_f[3] = q0, q1, qd0, qd1
+        xi_f, xi_g = self._bank.evaluate(x_f)
+        f0, f1 = (self.phi_f @ xi_f).tolist()
+        (g00, g01), (g10, g11) = (self.phi_g @ xi_g).tolist()
+
+        kp0, kp1 = self._kp
+        kv0, kv1 = self._kv
+        v0 = qddm0 + kv0 * ed0 + kp0 * e0 - f0
+        v1 = qddm1 + kv1 * ed1 + kp1 * e1 - f1
+        det = g00 * g11 - g01 * g10  # >= g_floor^2 > 0 (sym(G_hat) >= g_floor I)
+        tc0 = (g11 * v0 - g01 * v1) / det
+        tc1 = (g00 * v1 - g10 * v0) / det
+
+        # Supervisory control (A.3), only while V_e > V_bar.
+        ts0 = ts1 = 0.0
+        on = False
+        mode = self._mode
+        if mode != "off" and V_e > self._V_bar:
+            s_norm = math.hypot(s0, s1)
+            if s_norm > 0.0:
+                on = True
+                tcn = math.hypot(tc0, tc1)
+                gtc = math.hypot(g00 * tc0 + g01 * tc1, g10 * tc0 + g11 * tc1)
+                kappa = (math.hypot(f0, f1) + self.F_u + gtc + self.G_u * tcn) / self.G_l
+                rate = self._rate
+                if rate > 0.0 and dt > 0.0:
+                    kappa = min(kappa, rate * s_norm / (dt * self.G_u * self.p_vv))
+                if mode == "vector":
+                    ts0, ts1 = kappa * s0 / s_norm, kappa * s1 / s_norm
+                else:
+                    ts0 = kappa if s0 >= 0.0 else -kappa
+                    ts1 = kappa if s1 >= 0.0 else -kappa
+        tau = np.array([tc0 + ts0, tc1 + ts1])
+        if self._limited:
+            np.clip(tau, -self._limit, self._limit, out=tau)
+
+        # Adaptive laws (3.24, 3.25), forward Euler at the control period, then the constraint sets.
+        if dt > 0.0:
+            # One Euler step of (3.24, 3.25) and the restoration of the constraint sets.
+            #
+            # The squared row norms are tracked in O(1): with phi_i <- phi_i - c_i xi,
+            # |phi_i|^2 <- |phi_i|^2 - 2 c_i (phi_i . xi) + c_i^2 |xi|^2, and phi_i . xi is the F_hat_i (G_hat_ij)
+            # just evaluated.  The floor slack lambda_min(sym Theta_l) - g_floor of each rule is tracked as a
+            # lower bound (Weyl: Theta_l changes by -xi_l C with C = u tau_c^T, so lambda_min drops by at most
+            # xi_l lambda_max(sym C)).  The exact projections run only when a slack bound goes negative or a
+            # norm comes within 1e-6 of its bound; every 1000 steps the tracked values are recomputed exactly.
+            #
+            # F_hat: phi_f,i <- phi_f,i - dt gamma_i s_i xi_f
+            ga0, ga1 = self._gamma
+            cf0, cf1 = dt * ga0 * s0, dt * ga1 * s1
+            cf = self._cf
+            cf[0], cf[1] = cf0, cf1
+            np.multiply(self._cf_col, self._xi_f_row, out=self._dphi_f)
+            self.phi_f -= self._dphi_f
+            xf2 = float(xi_f @ xi_f)
+            nf = self._nf2
+            nf[0] += cf0 * (cf0 * xf2 - 2.0 * f0)
+            nf[1] += cf1 * (cf1 * xf2 - 2.0 * f1)
+
+            # G_hat: phi_g,ij <- phi_g,ij - dt alpha_i s_i tau_c,j xi_g
+            al0, al1 = self._alpha
+            u0, u1 = dt * al0 * s0, dt * al1 * s1
+            C = self._coef_g
+            c00, c01, c10, c11 = u0 * tc0, u0 * tc1, u1 * tc0, u1 * tc1
+            C[0, 0], C[0, 1], C[1, 0], C[1, 1] = c00, c01, c10, c11
+            np.multiply(self._coef_g3, self._xi_g_row, out=self._dphi_g)
+            self.phi_g -= self._dphi_g
+            xg2 = float(xi_g @ xi_g)
+            ng = self._ng2
+            ng[0] += c00 * (c00 * xg2 - 2.0 * g00) + c01 * (c01 * xg2 - 2.0 * g01)
+            ng[1] += c10 * (c10 * xg2 - 2.0 * g10) + c11 * (c11 * xg2 - 2.0 * g11)
+            # Floor slack (Weyl): lambda_min(sym Theta_l) drops by at most xi_g,l lambda_max(sym C),
+            # with lambda_max(sym(u tau_c^T)) = (u . tau_c + |u| |tau_c|) / 2.
+            lam = 0.5 * (u0 * tc0 + u1 * tc1 + math.hypot(u0, u1) * math.hypot(tc0, tc1))
+            sl = self._slack_l
+            np.multiply(xi_g, lam, out=self._tmp_g)
+            sl -= self._tmp_g
+
+            self._since_sync += 1
+            if nf[0] > self._near_f2 or nf[1] > self._near_f2:
+                self._nf2 = self._project_f(self.phi_f)
+            if sl.min() < 0.0:
+                self._restore_g(np.flatnonzero(sl < 0.0))
+            elif ng[0] > self._near_g2 or ng[1] > self._near_g2:
+                self._restore_g(np.zeros(0, dtype=np.intp))
+            if self._since_sync >= 1000:
+                self._sync()
+
+        # Telemetry.
+        fro2 = g00 * g00 + g01 * g01 + g10 * g10 + g11 * g11
+        adet = abs(det)
+        smax2 = 0.5 * (fro2 + math.sqrt(max(fro2 * fro2 - 4.0 * adet * adet, 0.0)))
+        tel = self._tel
+        tel["V_e"] = V_e
+        tel["supervisor"] = 1.0 if on else 0.0
+        tel["tau_c"] = np.array([tc0, tc1])
+        tel["tau_s"] = np.array([ts0, ts1])
+        nf, ng = self._nf2, self._ng2
+        tel["phi_f_norm"] = np.array([math.sqrt(max(nf[0], 0.0)), math.sqrt(max(nf[1], 0.0))])
+        tel["phi_g_norm"] = np.array([math.sqrt(max(ng[0], 0.0)), math.sqrt(max(ng[1], 0.0))])
+        tel["cond_G_hat"] = smax2 / adet  # sigma_max / sigma_min = sigma_max^2 / |det|
+        return tau
+
+    def telemetry(self) -> dict[str, Any]:
+        """V_e, supervisor (0/1), tau_c (n,) N m, tau_s (n,) N m, phi_f_norm (n,) = |phi_f,i|,
+        phi_g_norm (n,) = |phi_g,i| (row i of G_hat's consequents), cond_G_hat (2-norm condition number)."""
+        return dict(self._tel)

@@ -1,0 +1,474 @@
+"""The Indirect Adaptive Fuzzy Controller (controllers/iafc.py) against independent computations.
+
+* P against the closed-form solution of the 2 x 2 Lyapunov equation and A built here from the gains.
+* The designer's model, bounds and linguistic prior against eq. 4.2 evaluated here with numpy's inverse.
+* Projection and invertibility over long numpy-driven runs with huge gains and random errors.
+* The supervisor: the printed sign law against the true (MuJoCo) G; the sampled-time cap; on the MuJoCo
+  plant with a deliberately wrong prior, V_e (recomputed here from the logged states) is driven below
+  V_bar and stays bounded.
+* The ideal-ish case on the MuJoCo plant: last-period RMS error under 1 deg per joint.
+* Parameters, loading by name (and the project's contract kit), the CLI.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import mujoco
+import numpy as np
+import pytest
+
+from controllers.base import ConfigError, JointState, Reference
+from controllers.iafc import IAFC
+from runner.cli import main
+from runner.loop import simulate
+from runner.metrics import compute_metrics
+from runner.plant import Plant
+from runner.registry import RegistryError, instantiate, resolve
+from runner.scenario import load_scenario
+
+IDEAL = {"disturbance.amplitude": [0.0, 0.0], "payload.schedule": [[0.0, 0.0]]}
+_ARM = []
+
+
+def arm_info():
+    """What the runner gives a controller on the paper scenario (eq. 4.2, ranges, qd_max, rating)."""
+    if not _ARM:
+        _ARM.append(Plant(load_scenario("paper")).arm_info())
+    return _ARM[0]
+
+
+def configured(**params) -> IAFC:
+    c = IAFC(**params)
+    c.configure(arm_info())
+    return c
+
+
+def analytic_P_block(kp: float, kv: float, q1: float, q2: float) -> np.ndarray:
+    """A = [[0, 1], [-kp, -kv]], A^T P + P A = -diag(q1, q2) solved by hand: p12 = q1 / (2 kp),
+    p22 = (q2 + 2 p12) / (2 kv), p11 = kp p22 + kv p12."""
+    p12 = q1 / (2.0 * kp)
+    p22 = (q2 + 2.0 * p12) / (2.0 * kv)
+    return np.array([[kp * p22 + kv * p12, p12], [p12, p22]])
+
+
+def reg_mass(c: IAFC, q2: float, payload: float = 0.0) -> np.ndarray:
+    """The designer's M: eq. 4.2 (NominalModel, with the payload) plus diag(J1, J2)."""
+    nm = c.arm.nominal.with_payload(payload) if payload else c.arm.nominal
+    return nm.mass_matrix(np.array([0.0, q2])) + np.diag([c.model.J1, c.model.J2])
+
+
+def sym_min_eig(T: np.ndarray) -> float:
+    return float(np.linalg.eigvalsh(0.5 * (T + T.T))[0])
+
+
+# ------------------------------------------------------------------------------------------------
+# Lyapunov matrix, designer model, bounds, prior
+
+
+@pytest.mark.parametrize(
+    "kp, kv, Q",
+    [((500.0, 500.0), (45.0, 45.0), (2000.0, 1.0, 2000.0, 1.0)), ((400.0, 900.0), (30.0, 60.0), (100.0, 2.0, 3000.0, 0.5))],
+)
+def test_P_solves_the_lyapunov_equation_and_is_positive_definite(kp, kv, Q):
+    c = configured(kp=list(kp), kv=list(kv), Q=list(Q))
+    A = np.zeros((4, 4))
+    for i in range(2):
+        A[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = [[0.0, 1.0], [-kp[i], -kv[i]]]  # erratum 3: -Kp, -Kv
+    residual = A.T @ c.P + c.P @ A + np.diag(Q)
+    assert np.max(np.abs(residual)) < 1e-9 * np.max(np.abs(Q))
+    assert np.all(np.linalg.eigvalsh(c.P) > 0.0)
+    for i in range(2):
+        np.testing.assert_allclose(c.P[2 * i : 2 * i + 2, 2 * i : 2 * i + 2], analytic_P_block(kp[i], kv[i], Q[2 * i], Q[2 * i + 1]), rtol=1e-10)
+    np.testing.assert_allclose(c.P[0:2, 2:4], 0.0, atol=1e-12)
+
+
+def test_P_of_the_study_is_the_printed_block():
+    c = configured()
+    np.testing.assert_allclose(c.P[:2, :2], [[117.78, 2.0], [2.0, 0.0556]], atol=5e-3, rtol=0.0)  # printed to 4 digits
+    np.testing.assert_allclose(c.P[2:, 2:], c.P[:2, :2])
+
+
+def test_designer_model_is_physical_and_minimal():
+    c = configured()
+    floor = c.p["nominal_lambda_min"]
+    q2s = np.radians(np.linspace(-145.0, 145.0, 581))
+    lam = np.array([np.linalg.eigvalsh(reg_mass(c, q2))[0] for q2 in q2s])
+    assert lam.min() >= floor * (1.0 - 1e-9)
+    # eq. 4.2 itself is indefinite near q2 = 0 (erratum 1); the fix is rotor inertia on T2 only
+    assert np.linalg.eigvalsh(c.arm.nominal.mass_matrix(np.zeros(2)))[0] < 0.0
+    assert c.model.J1 == 0.0 and 0.03 < c.model.J2 < 0.05
+    # minimal: a slightly smaller T2 armature breaks the floor at q2 = 0
+    M0 = c.arm.nominal.mass_matrix(np.zeros(2)) + np.diag([0.0, c.model.J2 - 1e-4])
+    assert np.linalg.eigvalsh(M0)[0] < floor
+
+
+def test_bounds_hold_over_the_operating_range_with_their_margin():
+    c = configured()
+    arm = c.arm
+    rng = np.random.default_rng(7)
+    g_norm, g_low, f_norm = [], [], []
+    for _ in range(3000):
+        q2 = rng.uniform(*arm.q_range[1])
+        qd = rng.uniform(-1.0, 1.0, 2) * arm.qd_max
+        if rng.random() < 0.5:  # the box's corners carry the largest friction
+            qd = np.sign(qd) * arm.qd_max
+        m = rng.choice([0.0, arm.payload_rating]) if rng.random() < 0.5 else rng.uniform(0.0, arm.payload_rating)
+        G = np.linalg.inv(reg_mass(c, q2, m))
+        nm = arm.nominal.with_payload(m) if m else arm.nominal
+        F = -G @ nm.inverse_dynamics(np.array([0.3, q2]), qd, np.zeros(2))  # -M^-1 (h + friction)
+        g_norm.append(np.linalg.norm(G, 2))
+        g_low.append(np.linalg.eigvalsh(G)[0])
+        f_norm.append(np.linalg.norm(F))
+    margin = 1.0 + c.p["bound_margin"]
+    assert max(g_norm) <= c.G_u and min(g_low) >= c.G_l and max(f_norm) <= c.F_u
+    # the margin is the documented factor, not more: the sampled extremes are within 5 % of it
+    assert max(g_norm) * margin > 0.95 * c.G_u
+    assert min(g_low) / margin < 1.05 * c.G_l
+    assert max(f_norm) * margin > 0.95 * c.F_u
+    # defaults of the constraint sets
+    assert c.M_f == pytest.approx(math.sqrt(c.fz_f.n_rules) * c.F_u)
+    assert c.M_g == pytest.approx(math.sqrt(2 * c.fz_g.n_rules) * c.G_u)
+    assert c.g_floor == c.G_l
+
+
+def test_nominal_prior_is_the_regularised_model_at_the_rule_centres():
+    c = configured()
+    for l, (q1, q2) in enumerate(c.fz_g.rule_centres()):
+        np.testing.assert_allclose(c.phi_g_init[:, :, l], np.linalg.inv(reg_mass(c, q2)), rtol=1e-10)
+    for l, (q1, q2, qd1, qd2) in enumerate(c.fz_f.rule_centres()):
+        tau = c.arm.nominal.inverse_dynamics(np.array([q1, q2]), np.array([qd1, qd2]), np.zeros(2))
+        np.testing.assert_allclose(c.phi_f_init[:, l], -np.linalg.inv(reg_mass(c, q2)) @ tau, rtol=1e-10, atol=1e-9)
+    # the prior lies inside the constraint sets
+    assert np.all(np.linalg.norm(c.phi_f_init, axis=1) <= c.M_f)
+    assert all(sym_min_eig(c.phi_g_init[:, :, l]) >= c.g_floor for l in range(c.fz_g.n_rules))
+
+
+def test_zero_knowledge_prior():
+    c = configured(prior="none")
+    assert np.all(c.phi_f_init == 0.0)
+    g0 = math.sqrt(c.G_l * c.G_u)
+    for l in range(c.fz_g.n_rules):
+        np.testing.assert_allclose(c.phi_g_init[:, :, l], g0 * np.eye(2))
+    assert c.G_l < g0 < c.G_u
+
+
+# ------------------------------------------------------------------------------------------------
+# Projection and invertibility, numpy-driven
+
+
+def random_drive(c: IAFC, steps: int, seed: int, check_every: int = 1):
+    """Feed random states and references with large errors; check the constraint sets after every update."""
+    rng = np.random.default_rng(seed)
+    c.reset(0.0, JointState(np.zeros(2), np.zeros(2)))
+    hits = {"f": 0.0, "g": 0.0, "floor": math.inf, "max_cond": 0.0}
+    # ||G_hat|| <= max_l ||Theta_l||_F <= sqrt(n) M_g (row bounds), ||G_hat^-1|| <= 1 / g_floor
+    bound_cond = math.sqrt(2.0) * c.M_g / c.g_floor
+    for k in range(steps):
+        q = rng.uniform([-0.6, -0.6], [1.7, 2.2])
+        qd = rng.uniform(-8.0, 8.0, 2)
+        ref = Reference(q + rng.normal(0.0, 0.5, 2), qd + rng.normal(0.0, 5.0, 2), rng.normal(0.0, 200.0, 2))
+        G_before = c.phi_g @ c.fz_g.basis_full(q)  # independent (R x m) evaluation
+        tau = c.update(k * 1e-3, 1e-3, JointState(q, qd), ref)
+        tel = c.telemetry()
+        assert tau.shape == (2,) and np.all(np.isfinite(tau))
+        assert tel["cond_G_hat"] == pytest.approx(np.linalg.cond(G_before), rel=1e-6)
+        if k % check_every:
+            continue
+        nf = np.linalg.norm(c.phi_f, axis=1)
+        ng = np.linalg.norm(c.phi_g.reshape(2, -1), axis=1)
+        assert np.all(nf <= c.M_f * (1.0 + 1e-9)), (k, nf, c.M_f)
+        assert np.all(ng <= c.M_g * (1.0 + 1e-9)), (k, ng, c.M_g)
+        np.testing.assert_allclose(tel["phi_f_norm"], nf, rtol=1e-6)
+        np.testing.assert_allclose(tel["phi_g_norm"], ng, rtol=1e-6)
+        S = 0.5 * (c.phi_g + c.phi_g.transpose(1, 0, 2))
+        lam = np.linalg.eigvalsh(np.moveaxis(S, -1, 0))[:, 0]
+        assert lam.min() >= c.g_floor * (1.0 - 1e-9), (k, lam.min(), c.g_floor)
+        # G_hat anywhere: symmetric part above the floor, so invertible with a bounded condition number
+        qx = rng.uniform(-3.0, 3.0, 2)
+        Gx = c.phi_g @ c.fz_g.basis_full(qx)
+        assert sym_min_eig(Gx) >= c.g_floor * (1.0 - 1e-9)
+        cond = np.linalg.cond(Gx)
+        assert cond <= bound_cond * (1.0 + 1e-9)
+        hits["f"] = max(hits["f"], float(nf.max() / c.M_f))
+        hits["g"] = max(hits["g"], float(ng.max() / c.M_g))
+        hits["floor"] = min(hits["floor"], float(lam.min() / c.g_floor - 1.0))
+        hits["max_cond"] = max(hits["max_cond"], cond)
+    return hits
+
+
+@pytest.mark.parametrize("prior", ["nominal", "none"])
+def test_projection_keeps_the_bounds_and_G_hat_invertible_under_huge_gains(prior):
+    c = configured(prior=prior, gamma=1e9, alpha=1e4, M_f=3000.0, M_g=60.0, supervisor="off")
+    hits = random_drive(c, 4000, seed=11)
+    # the constraints were active, not merely never approached
+    assert hits["f"] > 0.999 and hits["g"] > 0.999
+    assert hits["floor"] < 1e-6
+
+
+def test_projection_with_default_bounds_and_gains_stays_inside():
+    c = configured(gamma=1e8, alpha=1e3)
+    hits = random_drive(c, 1500, seed=12, check_every=5)
+    assert hits["max_cond"] < math.sqrt(2.0) * c.M_g / c.g_floor
+
+
+def test_floor_correction_is_the_frobenius_nearest():
+    c = configured()
+    rng = np.random.default_rng(13)
+    R = 40
+    phi = rng.normal(0.0, 1.0, (2, 2, R))
+    phi[:, :, 0] = 0.05 * np.eye(2)  # S = lambda I below the floor
+    phi[:, :, 1] = [[0.1, 0.3], [-0.3, 0.05]]  # both eigenvalues below, antisymmetric part
+    phi[:, :, 2] = [[5.0, 1.0], [2.0, 4.0]]  # well inside
+    before = phi.copy()
+    c._floor_g(phi)
+    for l in range(R):
+        T = before[:, :, l]
+        S = 0.5 * (T + T.T)
+        w, V = np.linalg.eigh(S)
+        expected = T + V @ np.diag(np.maximum(w, c.g_floor) - w) @ V.T
+        np.testing.assert_allclose(phi[:, :, l], expected, atol=1e-9)
+    np.testing.assert_array_equal(phi[:, :, 2], before[:, :, 2])
+
+
+# ------------------------------------------------------------------------------------------------
+# Supervisory control
+
+
+def true_G(q2: float) -> np.ndarray:
+    """G = M^-1 of the simulated arm (MuJoCo's mass matrix, armature included)."""
+    plant = Plant(load_scenario("paper"))
+    m, d = plant.model, plant.data
+    d.qpos[plant.dof] = [0.0, q2]
+    mujoco.mj_forward(m, d)
+    return np.linalg.inv(plant.mass_matrix())
+
+
+def test_printed_sign_law_can_raise_V_e_on_this_coupled_arm_the_vector_law_cannot():
+    """Why supervisor = "vector" is the default: s^T G tau_s must be > 0 for V_e to fall (eq. A.2)."""
+    G = true_G(0.1)
+    q = np.array([0.2, 0.1])
+    e = np.array([0.5, 0.05])  # E = q_m - q with E_dot = 0: s = (2 e1, 2 e2) = (1, 0.1)
+    state = JointState(q, np.zeros(2))
+    ref = Reference(q + e, np.zeros(2), np.zeros(2))
+    P = analytic_P_block(500.0, 45.0, 2000.0, 1.0)
+    s = P[1, 0] * e
+    V_e = 0.5 * P[0, 0] * float(e @ e)
+    out = {}
+    for form in ("vector", "sign"):
+        c = configured(supervisor=form, gamma=0.0, alpha=0.0)
+        c.reset(0.0, state)
+        c.update(0.0, 1e-3, state, ref)
+        tel = c.telemetry()
+        assert tel["supervisor"] == 1.0 and tel["V_e"] == pytest.approx(V_e)
+        out[form] = tel["tau_s"]
+    assert float(s @ G @ out["vector"]) > 0.0
+    assert float(s @ G @ out["sign"]) < 0.0
+    # the vector law is kappa s / |s| with kappa = min(A.3's bound, the sampled-time cap)
+    c = configured(gamma=0.0, alpha=0.0)
+    c.reset(0.0, state)
+    c.update(0.0, 1e-3, state, ref)
+    tel = c.telemetry()
+    G_hat = c.phi_g @ c.fz_g.basis_full(q)
+    F_hat = c.phi_f @ c.fz_f.basis_full(np.concatenate([q, np.zeros(2)]))
+    tc = tel["tau_c"]
+    np.testing.assert_allclose(G_hat @ tc, 500.0 * e - F_hat, rtol=1e-10)  # eq. 3.6
+    bound = (np.linalg.norm(F_hat) + c.F_u + np.linalg.norm(G_hat @ tc) + c.G_u * np.linalg.norm(tc)) / c.G_l
+    cap = c.p["supervisor_rate"] * np.linalg.norm(s) / (1e-3 * c.G_u * P[1, 1])
+    np.testing.assert_allclose(tel["tau_s"], min(bound, cap) * s / np.linalg.norm(s), rtol=1e-10)
+
+
+def wrong_prior_run(params, overrides=None, duration=5.0):
+    """The paper scenario with a deliberately wrong prior: friction pushing with the motion, G 3x too large."""
+    sc = load_scenario("paper", {**(overrides or {}), "duration": duration})
+    plant = Plant(sc)
+    c = IAFC(**params)
+    c.configure(plant.arm_info())
+    c.phi_f_init = -c.phi_f_init
+    c.phi_g_init = 3.0 * c.phi_g_init
+    return simulate(sc, c, plant=plant, configure=False), c
+
+
+def lyapunov_of_run(res) -> np.ndarray:
+    """V_e = X^T P X / 2 from the logged states, with the analytic P of the study's gains."""
+    P = analytic_P_block(500.0, 45.0, 2000.0, 1.0)
+    e = res.qref - res.q
+    ed = res.qdref - res.qd
+    return 0.5 * np.sum(P[0, 0] * e * e + 2.0 * P[0, 1] * e * ed + P[1, 1] * ed * ed, axis=1)
+
+
+def test_supervisor_drives_V_e_below_V_bar_and_keeps_it_bounded_with_a_wrong_prior():
+    """Lemma 1 on the MuJoCo plant: learning off, so only the supervisor bounds V_e."""
+    V_bar = 2.0
+    res, _ = wrong_prior_run({"gamma": 0.0, "alpha": 0.0, "V_bar": V_bar})
+    assert res.status == "ok", res.message
+    V = lyapunov_of_run(res)
+    np.testing.assert_allclose(res.telemetry["V_e"], V, rtol=1e-9, atol=1e-12)
+    assert V[0] > 30.0 * V_bar
+    below = int(np.argmax(V <= V_bar))
+    assert V[below] <= V_bar and res.t[below] < 0.3
+    assert V[below:].max() < 3.0 * V_bar  # sampled at 1 kHz: it re-enters the band, never escapes it
+    assert res.telemetry["supervisor"][below:].mean() > 0.05  # it keeps acting
+    # the same wrong prior without the supervisor leaves the band by far
+    off, _ = wrong_prior_run({"gamma": 0.0, "alpha": 0.0, "V_bar": V_bar, "supervisor": "off"})
+    V_off = lyapunov_of_run(off)
+    assert V_off[below:].max() > 10.0 * V_bar
+
+
+def test_supervisor_with_adaptation_and_a_wrong_prior():
+    res, _ = wrong_prior_run({}, duration=3.0)
+    assert res.status == "ok", res.message
+    V = lyapunov_of_run(res)
+    below = int(np.argmax(V <= 2.0))
+    assert res.t[below] < 0.3 and V[below:].max() < 3.0 * 2.0
+
+
+def test_uncapped_supervisor_overshoots_in_one_period_and_diverges():
+    """Why kappa is capped: the bound of A.3 is thousands of N m, far beyond what 1 kHz sampling holds."""
+    res, c = wrong_prior_run({"gamma": 0.0, "alpha": 0.0, "supervisor_rate": 0.0}, duration=1.0)
+    assert res.status == "diverged"
+    assert np.abs(res.tau).max() > 10_000.0
+    capped, _ = wrong_prior_run({"gamma": 0.0, "alpha": 0.0}, duration=1.0)
+    assert capped.status == "ok"
+
+
+# ------------------------------------------------------------------------------------------------
+# Tracking on the MuJoCo plant
+
+
+def last_period_rms_deg(res) -> np.ndarray:
+    last = res.t >= res.t[-1] + 1e-3 - 1.0
+    return np.degrees(np.sqrt(np.mean((res.qref[last] - res.q[last]) ** 2, axis=0)))
+
+
+def test_ideal_case_tracks_within_one_degree():
+    sc = load_scenario("paper", {**IDEAL, "duration": 5.0})
+    res = simulate(sc, IAFC())
+    assert res.status == "ok", res.message
+    rms = last_period_rms_deg(res)
+    assert np.all(rms < 1.0), rms
+    m = compute_metrics(res, sc)
+    np.testing.assert_allclose([m["t1"]["rms_error_deg_last_period"], m["t2"]["rms_error_deg_last_period"]], rms, rtol=1e-6)
+    # the supervisor was a safety net of the initial transient only
+    assert res.telemetry["supervisor"][res.t > 1.0].max() == 0.0
+
+
+def period_rms_deg(res, k: int) -> np.ndarray:
+    sel = (res.t >= k) & (res.t < k + 1)
+    return np.degrees(np.sqrt(np.mean((res.qref[sel] - res.q[sel]) ** 2, axis=0)))
+
+
+def test_learning_acts_within_a_run_on_paper():
+    """Default gains: the error falls period after period (the disturbance is learnt); frozen, it does not."""
+    sc = load_scenario("paper")
+    res = simulate(sc, IAFC())
+    assert res.status == "ok", res.message
+    second, last = period_rms_deg(res, 1), period_rms_deg(res, 9)
+    assert np.all(last < 0.25 * second), (second, last)
+    frozen = simulate(sc, IAFC(gamma=0.0, alpha=0.0))
+    assert frozen.status == "ok", frozen.message
+    assert np.all(period_rms_deg(frozen, 9) > 5.0 * last)
+
+
+def test_cli_run_on_paper_ends_ok(tmp_path):
+    out = tmp_path / "iafc_paper"
+    code = main(["run", "--controller", "iafc", "--scenario", "paper", "--out", str(out), "--no-record"])
+    assert code == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "ok"
+    for j in ("t1", "t2"):
+        assert metrics[j]["rms_error_deg_last_period"] < 1.0
+
+
+# ------------------------------------------------------------------------------------------------
+# Parameters, loading, contract, telemetry, cost
+
+
+@pytest.mark.parametrize(
+    "params, fragment",
+    [
+        ({"gama": 5.0}, "'gama'"),
+        ({"prior": "expert"}, "'prior'"),
+        ({"supervisor": "bang"}, "'supervisor'"),
+        ({"gamma": -1.0}, "'gamma'"),
+        ({"kp": 0.0}, "'kp'"),
+        ({"V_bar": -1.0}, "'V_bar'"),
+        ({"gains": "textbook"}, "'gains'"),
+        ({"sets_f": [5.0, 0.0, 5.0, 5.0]}, "'sets_f'"),
+    ],
+)
+def test_invalid_parameters_at_construction(params, fragment):
+    with pytest.raises(ConfigError, match=fragment):
+        IAFC(**params)
+
+
+@pytest.mark.parametrize(
+    "params, fragment",
+    [
+        ({"sets_f": [5.0, 5.0, 5.0]}, "'sets_f': expected 4 integers"),
+        ({"sets_g": [1.0, 2.5]}, "'sets_g': expected integers"),
+        ({"Q": [1.0, 2.0, 3.0]}, "'Q': expected 4"),
+        ({"q_low": [0.0, 2.0]}, "q_low < q_high"),
+        ({"kp": [1.0, 2.0, 3.0]}, "'kp'"),
+        ({"M_g": 0.5}, "'g_floor', 'M_g'"),
+    ],
+)
+def test_invalid_parameters_at_configure(params, fragment):
+    c = IAFC(**params)
+    with pytest.raises(ConfigError, match=fragment):
+        c.configure(arm_info())
+
+
+def test_paper_preset_and_overrides():
+    assert IAFC(gains="paper").p["gamma"] == 5.0 and IAFC(gains="paper").p["alpha"] == 5.0
+    c = IAFC(gains="paper", gamma=7.0)
+    assert c.p["gamma"] == 7.0 and c.p["alpha"] == 5.0
+    assert IAFC().p["gamma"] == 3.0e5 and IAFC().p["alpha"] == 5.0
+
+
+def test_loads_by_name():
+    cls, _origin = resolve("iafc")
+    assert cls is IAFC and cls.name == "iafc"
+    with pytest.raises(RegistryError, match="'gama'"):
+        instantiate("iafc", {"gama": 1.0})
+
+
+def test_passes_the_contract_kit():
+    testing = pytest.importorskip("runner.testing")
+    testing.check_controller("iafc")
+    testing.check_controller(IAFC, gains="paper")
+    testing.check_controller(IAFC, prior="none")
+
+
+def test_telemetry_keys_and_shapes():
+    c = configured()
+    q = np.array([0.5, 1.0])
+    c.reset(0.0, JointState(q, np.zeros(2)))
+    c.update(0.0, 1e-3, JointState(q, np.zeros(2)), Reference(np.zeros(2), np.zeros(2), np.zeros(2)))
+    tel = c.telemetry()
+    assert set(tel) == {"V_e", "supervisor", "tau_c", "tau_s", "phi_f_norm", "phi_g_norm", "cond_G_hat"}
+    for k in ("V_e", "supervisor", "cond_G_hat"):
+        assert isinstance(tel[k], float)
+    for k in ("tau_c", "tau_s", "phi_f_norm", "phi_g_norm"):
+        assert tel[k].shape == (2,)
+    assert tel["supervisor"] == 1.0  # V_e(0) = 73.6 > V_bar = 2
+    assert tel["V_e"] == pytest.approx(0.5 * 117.7778 * (0.25 + 1.0), rel=1e-5)
+
+
+def test_update_cost():
+    """A later issue bounds an IAFC run at 3x a PD run; ~30 us per update here."""
+    c = configured()
+    q = np.array([0.3, 0.7])
+    c.reset(0.0, JointState(q, np.zeros(2)))
+    state = JointState(q, np.array([1.0, -2.0]))
+    ref = Reference(q + 0.001, np.array([1.01, -2.01]), np.zeros(2))
+    best = math.inf
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for k in range(300):
+            c.update(k * 1e-3, 1e-3, state, ref)
+            c.telemetry()
+        best = min(best, (time.perf_counter() - t0) / 300)
+    assert best < 150e-6

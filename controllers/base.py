@@ -44,16 +44,26 @@ __all__ = [
     "Reference",
 ]
 
-#: Version of this contract.  Raised on any incompatible change of the classes below.
+#: Version of this contract, "major.minor".  The major number is raised on any incompatible change of
+#: the classes below (a removed or renamed class, field, method or argument, or a changed meaning or
+#: unit); the minor number on compatible additions.  See docs/plugins.md.
 API_VERSION = "1.0"
 
 
 class ConfigError(ValueError):
-    """A controller parameter or configuration is invalid; the message names it and says what is allowed."""
+    """A controller parameter or configuration is invalid; the message names it and says what is allowed.
+
+    Raised by constructors (unknown key, wrong type, out of range) and by ``configure`` (an arm the
+    controller cannot work with).  The runner reports it as bad input: exit code 2, nothing written.
+    """
 
 
 class ControllerError(RuntimeError):
-    """A controller cannot go on (for example its model became singular); ends the run as failed."""
+    """A controller cannot go on (for example its model became singular); ends the run as failed.
+
+    Raise it from ``update`` with a message saying why; the run's status becomes "failed" and the
+    message names the controller.
+    """
 
 
 def _readonly(x: Any, name: str, n: int | None = None) -> np.ndarray:
@@ -168,6 +178,7 @@ class NominalModel:
 
     @property
     def n(self) -> int:
+        """Number of joints (2)."""
         return 2
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
@@ -213,6 +224,7 @@ class ArmInfo:
     qd_max: (n,) rad/s, the velocity range the designer expects (for bounds of the dynamics).
     nominal: the identified model (eq. 4.2 of the study with its friction table).
     payload_rating: kg, the rated payload of the arm.
+    extra: further designer knowledge, by name (empty unless a scenario provides some).
     """
 
     joint_names: tuple[str, ...]
@@ -226,20 +238,33 @@ class ArmInfo:
 
     @property
     def n(self) -> int:
+        """Number of joints, len(joint_names)."""
         return len(self.joint_names)
 
 
 @runtime_checkable
 class Controller(Protocol):
-    """The plug-in contract.  Any class with these methods is a controller."""
+    """The plug-in contract.  Any class with these methods is a controller.
 
-    def configure(self, arm: ArmInfo) -> None: ...
+    The constructor takes the parameters as keyword arguments only and raises :class:`ConfigError`
+    naming an unknown key (:class:`ControllerBase` does both).
+    """
 
-    def reset(self, t: float, state: JointState) -> None: ...
+    def configure(self, arm: ArmInfo) -> None:
+        """Once, before any run: read the gains for ``arm.n`` joints and allocate; may raise ConfigError."""
+        ...
 
-    def update(self, t: float, dt: float, state: JointState, ref: Reference) -> np.ndarray: ...
+    def reset(self, t: float, state: JointState) -> None:
+        """Start of a run at time t (s) and measured state: every estimate back to its initial value."""
+        ...
 
-    def telemetry(self) -> Mapping[str, float | np.ndarray]: ...
+    def update(self, t: float, dt: float, state: JointState, ref: Reference) -> np.ndarray:
+        """Once per control period: t (s), dt = arm.control_dt (s); the joint torques, finite, (n,) N m."""
+        ...
+
+    def telemetry(self) -> Mapping[str, float | np.ndarray]:
+        """Right after each update: name -> number or array, the same keys and shapes at every call."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -321,6 +346,10 @@ class ControllerBase:
     ``description``, and implement ``configure``, ``reset`` and ``update``.  The constructor takes the
     parameters as keyword arguments only; an unknown key raises :class:`ConfigError` naming it.
     Validated values are in ``self.p`` (a dict); :meth:`vector` expands per-joint values.
+
+    ``presets`` (optional) adds the parameter ``gains``: its value names a preset whose values
+    replace the defaults; parameters given explicitly override the preset.  ``configure`` stores the
+    ArmInfo in ``self.arm``; ``reset`` does nothing and ``telemetry`` returns ``{}`` unless overridden.
     """
 
     name: ClassVar[str] = ""
@@ -330,6 +359,7 @@ class ControllerBase:
     presets: ClassVar[dict[str, dict[str, Any]]] = {}
 
     def __init__(self, **params: Any) -> None:
+        """Validate the keyword parameters; ConfigError names an unknown key or a bad value."""
         allowed = dict(self.params)
         if self.presets:
             allowed.setdefault("gains", Param("default", "named gain preset", kind="str",
@@ -368,13 +398,17 @@ class ControllerBase:
         return np.full(n, float(v))
 
     def configure(self, arm: ArmInfo) -> None:
+        """Store ``arm`` in ``self.arm``; override to read gains and allocate (call super first)."""
         self.arm = arm
 
     def reset(self, t: float, state: JointState) -> None:  # noqa: B027 - optional hook
+        """Start of a run; override to put every estimate, integrator and filter back to its initial value."""
         pass
 
     def update(self, t: float, dt: float, state: JointState, ref: Reference) -> np.ndarray:
+        """The joint torques for this control period, finite, (n,) N m; subclasses implement it."""
         raise NotImplementedError
 
     def telemetry(self) -> Mapping[str, float | np.ndarray]:
+        """Signals to log after each update (name -> float or fixed-shape array); none by default."""
         return {}

@@ -1,23 +1,29 @@
 """Controller discovery: entry points (group ``tt3000.controllers``), ``module:Class``, ``path/file.py:Class``.
 
 Built-in controllers register through the same entry-point group as third-party plug-ins.  Two
-entry points with one name are an error naming both; a plug-in that fails to import is listed as
-broken with its error and does not break the others.
+distributions registering one name are an error naming both (for that name only); a plug-in that
+fails to import is listed as broken with its error and does not break the others.  Resolving one
+name imports only that plug-in, so a broken or slow neighbour cannot affect a run.
+
+Nothing here imports mujoco: the contract kit (:mod:`runner.testing`) and ``tt3000 list`` use it.
 """
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import importlib.util
 import inspect
 import sys
 from dataclasses import dataclass
-from importlib.metadata import entry_points
+from importlib.metadata import EntryPoint, distributions
 from pathlib import Path
 from typing import Any
 
 GROUP = "tt3000.controllers"
 REQUIRED_METHODS = ("configure", "reset", "update", "telemetry")
+#: Prefix of the module names given to controllers loaded from ``path/file.py:Class``.
+FILE_MODULE_PREFIX = "tt3000_file_"
 
 
 class RegistryError(ValueError):
@@ -26,66 +32,189 @@ class RegistryError(ValueError):
 
 @dataclass
 class ControllerEntry:
-    """One discovered controller: its name, where it comes from, and the class or the import error."""
+    """One discovered controller: its name, where it comes from, and the class or the error.
+
+    origin: "distribution version" of the package that registers it (both, for a name conflict).
+    target: the entry point's ``module:Class`` (all of them, for a name conflict).
+    cls: the loaded class, or None when the entry is broken; error then says why.
+    status: "ok", "broken" (import or check failed) or "conflict" (two packages, one name).
+    """
 
     name: str
     origin: str
     target: str
     cls: type | None = None
     error: str | None = None
+    status: str = "ok"
 
     @property
     def description(self) -> str:
+        """One line: the class's ``description`` (or its docstring's first line), or the error."""
         if self.cls is None:
-            return f"BROKEN: {self.error}"
-        desc = getattr(self.cls, "description", "") or (inspect.getdoc(self.cls) or "").split("\n")[0]
-        return desc or "(no description)"
+            label = "CONFLICT" if self.status == "conflict" else "BROKEN"
+            return f"{label}: {self.error}"
+        return describe(self.cls)
+
+
+def describe(cls: type) -> str:
+    """A controller class's one-line description: ``description``, else its docstring's first line."""
+    desc = getattr(cls, "description", "")
+    if not isinstance(desc, str) or not desc.strip():
+        desc = inspect.getdoc(cls) or ""
+    lines = [ln.strip() for ln in desc.strip().splitlines()]
+    return lines[0] if lines and lines[0] else "(no description)"
 
 
 def _check_class(cls: Any, where: str) -> type:
     if not inspect.isclass(cls):
-        raise RegistryError(f"{where} is not a class")
+        raise RegistryError(f"{where} is {type(cls).__name__} {cls!r}, not a class")
     missing = [m for m in REQUIRED_METHODS if not callable(getattr(cls, m, None))]
     if missing:
-        raise RegistryError(f"{where} is not a controller: missing method(s) {', '.join(missing)} (see controllers/base.py)")
+        raise RegistryError(
+            f"{where} is not a controller: missing method(s) {', '.join(missing)} (see controllers/base.py)"
+        )
     return cls
 
 
-def discover() -> dict[str, ControllerEntry]:
-    """Every controller registered in the entry-point group, loaded (or marked broken)."""
-    found: dict[str, list[Any]] = {}
-    for ep in entry_points(group=GROUP):
-        found.setdefault(ep.name, []).append(ep)
-    out: dict[str, ControllerEntry] = {}
-    for name, eps in sorted(found.items()):
-        origins = [_ep_origin(ep) for ep in eps]
-        if len({ep.value for ep in eps}) > 1:
-            out[name] = ControllerEntry(
-                name, " and ".join(origins), " | ".join(ep.value for ep in eps),
-                error=f"two plug-ins register the name '{name}': {' and '.join(f'{o} ({ep.value})' for o, ep in zip(origins, eps))}; uninstall one or rename it",
-            )
-            continue
-        ep = eps[0]
-        entry = ControllerEntry(name, origins[0], ep.value)
+def _ep_dist_name(ep: EntryPoint) -> str:
+    try:
+        name = ep.dist.metadata["Name"]  # type: ignore[union-attr]
+    except Exception:  # noqa: BLE001 - a malformed distribution must not break discovery
+        name = None
+    return str(name) if name else "unknown distribution"
+
+
+def _ep_origin(ep: EntryPoint) -> str:
+    """"distribution version" of the package that declares the entry point."""
+    name = _ep_dist_name(ep)
+    try:
+        ver = ep.dist.version  # type: ignore[union-attr]
+    except Exception:  # noqa: BLE001
+        ver = None
+    return f"{name} {ver}" if ver else name
+
+
+def _norm(name: str) -> str:
+    return name.lower().replace("-", "_").replace(".", "_")
+
+
+def _scan() -> tuple[dict[str, list[EntryPoint]], dict[str, str]]:
+    """Entry points of the group by name, and the distributions whose entry_points.txt cannot be read.
+
+    Like importlib.metadata.entry_points(): a distribution found twice on the path counts once (the
+    first).  Unlike it, one malformed distribution does not hide the others.
+    """
+    found: dict[str, list[EntryPoint]] = {}
+    unreadable: dict[str, str] = {}
+    seen: set[str] = set()
+    for dist in distributions():
         try:
-            entry.cls = _check_class(ep.load(), f"entry point '{name}' ({ep.value})")
-        except Exception as exc:  # noqa: BLE001 - a broken plug-in must not break discovery
-            entry.error = f"{type(exc).__name__}: {exc}"
-        out[name] = entry
+            key = _norm(str(getattr(dist, "_normalized_name", None) or dist.metadata["Name"] or ""))
+        except Exception:  # noqa: BLE001
+            key = ""
+        if key and key in seen:
+            continue
+        seen.add(key)
+        try:
+            eps = list(dist.entry_points.select(group=GROUP))
+        except Exception as exc:  # noqa: BLE001 - a malformed distribution must not break discovery
+            try:
+                text = dist.read_text("entry_points.txt") or ""
+            except Exception:  # noqa: BLE001
+                text = ""
+            if f"[{GROUP}]" in text:
+                try:
+                    name = str(dist.metadata["Name"] or key or "unknown distribution")
+                except Exception:  # noqa: BLE001
+                    name = key or "unknown distribution"
+                unreadable[f"<{name}>"] = f"its entry_points.txt cannot be read: {type(exc).__name__}: {exc}"
+            continue
+        for ep in eps:
+            found.setdefault(ep.name, []).append(ep)
+    return found, unreadable
+
+
+def _grouped() -> dict[str, list[EntryPoint]]:
+    return _scan()[0]
+
+
+def names() -> list[str]:
+    """The registered controller names, without importing any plug-in."""
+    return sorted(_grouped())
+
+
+def origins(name: str) -> list[str]:
+    """"distribution version" of every package registering name (none, one, or a conflict), importing nothing."""
+    return [_ep_origin(ep) for ep in _grouped().get(name, [])]
+
+
+def _entry(name: str, eps: list[EntryPoint]) -> ControllerEntry:
+    where = [_ep_origin(ep) for ep in eps]
+    if len(eps) > 1:
+        both = " and ".join(f"{o} ({ep.value})" for o, ep in zip(where, eps))
+        return ControllerEntry(
+            name,
+            " and ".join(where),
+            " | ".join(ep.value for ep in eps),
+            error=f"{len(eps)} plug-ins register the name '{name}': {both}; uninstall one or rename its entry point",
+            status="conflict",
+        )
+    ep = eps[0]
+    entry = ControllerEntry(name, where[0], ep.value)
+    try:
+        entry.cls = _check_class(ep.load(), f"entry point '{name}' ({ep.value})")
+    except RegistryError as exc:
+        entry.error, entry.status = str(exc), "broken"
+    except (Exception, SystemExit) as exc:  # noqa: BLE001 - a broken plug-in must not break discovery
+        entry.error = f"importing {ep.value} failed: {type(exc).__name__}: {exc}"
+        entry.status = "broken"
+    return entry
+
+
+def discover() -> dict[str, ControllerEntry]:
+    """Every controller registered in the entry-point group, loaded (or marked broken / conflicting), by name.
+
+    A distribution whose entry_points.txt cannot be parsed is listed as a broken entry named
+    ``<distribution>``.
+    """
+    grouped, unreadable = _scan()
+    out = {name: _entry(name, eps) for name, eps in sorted(grouped.items())}
+    for pseudo, error in sorted(unreadable.items()):
+        out[pseudo] = ControllerEntry(pseudo, pseudo[1:-1], "", error=error, status="broken")
     return out
 
 
-def _ep_origin(ep: Any) -> str:
-    dist = getattr(ep, "dist", None)
-    if dist is not None:
-        return f"{dist.metadata['Name']} {dist.version}"
-    return "unknown distribution"
+def registered_names(cls: type) -> list[str]:
+    """The entry-point names that load exactly this class (imports only plug-ins of the class's own package)."""
+    target = f"{cls.__module__}:{cls.__qualname__}"
+    top = cls.__module__.split(".")[0]
+    out = []
+    for name, eps in sorted(_grouped().items()):
+        for ep in eps:
+            if ep.value.replace(" ", "") == target:
+                out.append(name)
+                break
+            if ep.value.split(":")[0].split(".")[0] != top:
+                continue
+            try:
+                if ep.load() is cls:
+                    out.append(name)
+                    break
+            except (Exception, SystemExit):  # noqa: BLE001 - broken neighbours are not this class
+                continue
+    return out
+
+
+def _file_module_name(path: Path) -> str:
+    stem = "".join(c if c.isalnum() else "_" for c in path.stem)
+    digest = hashlib.sha1(str(path.resolve()).encode()).hexdigest()[:8]
+    return f"{FILE_MODULE_PREFIX}{stem}_{digest}"
 
 
 def _load_file(path: Path, clsname: str) -> type:
     if not path.is_file():
         raise RegistryError(f"controller file {str(path)!r} does not exist")
-    modname = f"tt3000_plugin_{abs(hash(str(path.resolve())))}"
+    modname = _file_module_name(path)
     spec = importlib.util.spec_from_file_location(modname, path)
     if spec is None or spec.loader is None:
         raise RegistryError(f"cannot import {str(path)!r} as a Python file")
@@ -93,7 +222,7 @@ def _load_file(path: Path, clsname: str) -> type:
     sys.modules[modname] = module
     try:
         spec.loader.exec_module(module)
-    except Exception as exc:  # noqa: BLE001
+    except (Exception, SystemExit) as exc:  # noqa: BLE001
         sys.modules.pop(modname, None)
         raise RegistryError(f"importing {str(path)!r} failed: {type(exc).__name__}: {exc}") from None
     if not hasattr(module, clsname):
@@ -101,38 +230,71 @@ def _load_file(path: Path, clsname: str) -> type:
     return _check_class(getattr(module, clsname), f"{path}:{clsname}")
 
 
+def _module_origin(module: Any, modname: str) -> str:
+    """"module (distribution version)" when an installed distribution provides it, else "module (path)"."""
+    try:
+        from importlib.metadata import packages_distributions, version
+
+        dists = packages_distributions().get(modname.split(".")[0], [])
+        if dists:
+            return f"{modname} ({dists[0]} {version(dists[0])})"
+    except Exception:  # noqa: BLE001 - the origin is informative only
+        pass
+    where = getattr(module, "__file__", None)
+    return f"{modname} ({where})" if where else modname
+
+
 def resolve(spec: str) -> tuple[type, str]:
-    """A controller class from NAME, module:Class or path/file.py:Class; also its origin string."""
+    """A controller class from NAME, module:Class or path/file.py:Class; also its origin string.
+
+    The origin is "distribution version" for a registered name, the file's absolute path for
+    path/file.py:Class, and "module (distribution version or file)" for module:Class.
+    """
+    if not isinstance(spec, str) or not spec.strip():
+        raise RegistryError(f"controller {spec!r}: expected NAME, module:Class or path/file.py:Class")
     if ":" in spec:
         left, _, clsname = spec.rpartition(":")
         if not clsname.isidentifier():
-            raise RegistryError(f"controller {spec!r}: '{clsname}' is not a class name (expected module:Class or file.py:Class)")
+            raise RegistryError(
+                f"controller {spec!r}: '{clsname}' is not a class name (expected module:Class or file.py:Class)"
+            )
         if left.endswith(".py") or "/" in left or "\\" in left:
             path = Path(left)
-            return _load_file(path, clsname), str(path)
+            return _load_file(path, clsname), str(path.resolve())
         try:
             module = importlib.import_module(left)
-        except Exception as exc:  # noqa: BLE001
-            raise RegistryError(f"controller {spec!r}: importing module '{left}' failed: {type(exc).__name__}: {exc}") from None
+        except (Exception, SystemExit) as exc:  # noqa: BLE001
+            raise RegistryError(
+                f"controller {spec!r}: importing module '{left}' failed: {type(exc).__name__}: {exc}"
+            ) from None
         if not hasattr(module, clsname):
             raise RegistryError(f"controller {spec!r}: module '{left}' has no class '{clsname}'")
-        return _check_class(getattr(module, clsname), spec), left
-    entries = discover()
-    if spec not in entries:
-        names = ", ".join(sorted(entries)) or "(none installed)"
-        raise RegistryError(f"unknown controller '{spec}'; installed: {names}; or give module:Class or path/file.py:Class")
-    entry = entries[spec]
+        return _check_class(getattr(module, clsname), spec), _module_origin(module, left)
+    grouped = _grouped()
+    if spec not in grouped:
+        installed = ", ".join(sorted(grouped)) or "(none installed)"
+        raise RegistryError(
+            f"unknown controller '{spec}'; installed: {installed}; or give module:Class or path/file.py:Class"
+        )
+    entry = _entry(spec, grouped[spec])
     if entry.cls is None:
-        raise RegistryError(f"controller '{spec}' ({entry.origin}) is broken: {entry.error}")
+        what = "is ambiguous" if entry.status == "conflict" else "is broken"
+        raise RegistryError(f"controller '{spec}' ({entry.origin}) {what}: {entry.error}")
     return entry.cls, entry.origin
 
 
 def instantiate(spec: str, params: dict[str, Any] | None = None) -> tuple[Any, str]:
-    """Resolve and construct a controller with keyword parameters; errors name the parameter."""
+    """Resolve and construct a controller with keyword parameters; errors name the parameter.
+
+    Any exception of the constructor becomes a RegistryError naming the controller and its origin
+    (a ConfigError's message, which names the key, is kept as it is).
+    """
     cls, origin = resolve(spec)
     try:
         return cls(**(params or {})), origin
-    except TypeError as exc:
+    except (TypeError, ValueError) as exc:
         raise RegistryError(f"controller {spec!r}: {exc}") from None
-    except ValueError as exc:
-        raise RegistryError(f"controller {spec!r}: {exc}") from None
+    except Exception as exc:  # noqa: BLE001 - a plug-in's constructor bug must not escape as a traceback
+        raise RegistryError(
+            f"controller {spec!r} ({origin}): its constructor raised {type(exc).__name__}: {exc}"
+        ) from None

@@ -1040,7 +1040,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(f"{len(tasks)} runs ({len(spec.controllers)} controllers, {len(spec.scenarios)} scenarios, "
               f"{len(spec.seeds)} replicates, grids included)")
         for t in tasks[:10]:
-            print(f"  {t['run_id']}  seed {t['seed']}")
+            print(f"  {t['entry']} on {t['case']}, replicate {t['replicate']}: seed {t['seed']}, {t['run_id']}")
+        if len(tasks) > 10:
+            print(f"  ... and {len(tasks) - 10} more")
         return 0
     out = Path(args.out)
     if out.exists() and not out.is_dir():

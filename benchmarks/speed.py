@@ -76,6 +76,7 @@ def time_raw(scenario: Any) -> float:
 
 
 def time_run(scenario: Any, make: Any) -> float:
+    """Seconds for one whole run (plant, configure, simulate) of the scenario."""
     controller = make()
     t0 = time.perf_counter()
     res = simulate(scenario, controller)
@@ -116,6 +117,8 @@ def main(argv: list[str] | None = None) -> int:
     scenario = load_scenario("paper")
     available = discover()
     controllers = {"pd": "pd", "computed_torque": "computed_torque", "slotine_li": "slotine_li", "iafc": "iafc"}
+    # computed torque on eq. 4.2 as printed diverges on paper; its eigenvalue-floored variant runs the whole 10 s
+    params = {"computed_torque": {"min_eig": 0.03}}
     missing = [c for c in controllers if c not in available or available[c].cls is None]
     if missing:
         raise SystemExit(f"controllers not installed: {', '.join(missing)}")
@@ -134,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
             add("raw mj_step (model with its friction)", time_raw(scenario))
             add("run, zero-torque controller", time_run(scenario, ZeroTorque))
             for key, spec in controllers.items():
-                add(f"run, {key}", time_run(scenario, lambda spec=spec: instantiate(spec)[0]))
+                add(f"run, {key}", time_run(scenario, lambda spec=spec: instantiate(spec, params.get(spec))[0]))
             run, rec = time_outputs(scenario, tmp)
             add("run with outputs, pd (no recording)", run)
             add("writing recording.rrd, pd", rec)

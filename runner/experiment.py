@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from controllers.base import ConfigError
-from runner.loop import SimResult, simulate
+from runner.loop import SimResult, failed_before_start, simulate
 from runner.metrics import compute_metrics
 from runner.plant import Plant
 from runner.recording import write_json, write_run_recording, write_timeseries_csv
@@ -49,6 +49,7 @@ class Prepared:
     spec: str
     origin: str
     params: dict[str, Any]
+    fault: str | None = None
 
     def config(self) -> dict[str, Any]:
         resolved = getattr(self.controller, "p", None)
@@ -88,11 +89,14 @@ def prepare(spec: str, params: dict[str, Any], scenario: Scenario) -> Prepared:
     except (RegistryError, ConfigError) as exc:
         raise InputError(str(exc)) from None
     plant = Plant(scenario)
+    fault = None
     try:
         controller.configure(plant.arm_info())
-    except (ConfigError, ValueError, TypeError) as exc:
+    except (ConfigError, ValueError) as exc:
         raise InputError(f"controller {spec!r}: {exc}") from None
-    return Prepared(scenario, plant, controller, spec, origin, dict(params))
+    except Exception as exc:  # noqa: BLE001 - a faulty plug-in fails its run, it is not bad input
+        fault = f"controller {spec!r} raised {type(exc).__name__} in configure: {exc}"
+    return Prepared(scenario, plant, controller, spec, origin, dict(params), fault)
 
 
 def geometry(plant: Plant) -> dict[str, float]:
@@ -102,7 +106,11 @@ def geometry(plant: Plant) -> dict[str, float]:
 
 def execute(prep: Prepared, out_dir: Path | None, record: bool = True, progress: Any = None) -> tuple[SimResult, dict[str, Any]]:
     """Simulate a prepared run; write config.json, timeseries.csv, metrics.json (and recording.rrd)."""
-    result = simulate(prep.scenario, prep.controller, plant=prep.plant, configure=False, progress=progress)
+    if prep.fault is not None:
+        result = failed_before_start(prep.scenario, prep.plant, prep.fault)
+    else:
+        result = simulate(prep.scenario, prep.controller, plant=prep.plant, configure=False, progress=progress,
+                          name=prep.spec)
     metrics = compute_metrics(result, prep.scenario)
     metrics["controller"] = prep.spec
     metrics["scenario"] = prep.scenario.data["name"]

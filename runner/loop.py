@@ -91,8 +91,8 @@ def reference(scenario: Scenario, t: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return r.amp * (1.0 - np.cos(r.w * t)), r.amp * r.w * np.sin(r.w * t), r.amp * r.w**2 * np.cos(r.w * t)
 
 
-def controller_label(controller: Any) -> str:
-    name = getattr(controller, "name", "") or type(controller).__name__
+def controller_label(controller: Any, name: str | None = None) -> str:
+    name = name or getattr(controller, "name", "") or type(controller).__name__
     return f"controller '{name}' ({type(controller).__module__}.{type(controller).__qualname__})"
 
 
@@ -102,6 +102,50 @@ class _Stop(Exception):
     def __init__(self, status: str, message: str, cause: BaseException | None = None) -> None:
         super().__init__(message)
         self.status, self.message, self.cause = status, message, cause
+
+
+class _Watchdog:
+    """Stops an update that does not return: a periodic SIGALRM checks the running update's age.
+
+    Python runs signal handlers between bytecodes of the main thread, so the handler's exception
+    surfaces inside the stuck controller code (a controller stuck in C code is stopped when it
+    returns).  Off where there is no SIGALRM or off the main thread; the per-update time check in
+    the loop still applies there.
+    """
+
+    def __init__(self, started: list[float], timeout: float, label: str, control_dt: float) -> None:
+        self.started, self.timeout, self.label, self.control_dt = started, timeout, label, control_dt
+        self.active = False
+        self._previous: Any = None
+
+    def _handler(self, signum: int, frame: Any) -> None:
+        t0, t = self.started
+        if t0 and time.perf_counter() - t0 > self.timeout:
+            self.started[0] = 0.0
+            raise _Stop("failed", f"{self.label} took over {self.timeout:g} s for one update at t = {t:.4f} s (stopped), "
+                                  f"far longer than its control period {self.control_dt:g} s")
+
+    def start(self) -> None:
+        import signal
+        import threading
+
+        if not hasattr(signal, "setitimer") or threading.current_thread() is not threading.main_thread():
+            return
+        if signal.getitimer(signal.ITIMER_REAL)[0] > 0:  # somebody else's timer: leave it alone
+            return
+        self._previous = signal.signal(signal.SIGALRM, self._handler)
+        interval = max(0.05, min(1.0, self.timeout / 2))
+        signal.setitimer(signal.ITIMER_REAL, interval, interval)
+        self.active = True
+
+    def stop(self) -> None:
+        if not self.active:
+            return
+        import signal
+
+        signal.setitimer(signal.ITIMER_REAL, 0.0, 0.0)
+        signal.signal(signal.SIGALRM, self._previous if self._previous is not None else signal.SIG_DFL)
+        self.active = False
 
 
 def _readonly_rows(a: np.ndarray) -> np.ndarray:
@@ -118,8 +162,11 @@ def simulate(
     configure: bool = True,
     progress: Callable[[float], None] | None = None,
     update_timeout: float | None = None,
+    name: str | None = None,
 ) -> SimResult:
     """Run one scenario with one controller; return the logged arrays and the status.
+
+    ``name`` is how messages name the controller (default: its ``name`` attribute or class).
 
     The controller is configured with the plant's ArmInfo (unless ``configure`` is False) and reset
     at t = 0.  ``progress(t)`` is called every 0.1 s of simulated time.  Exceptions raised by the
@@ -134,7 +181,7 @@ def simulate(
     spc = scenario.steps_per_control
     control_dt = float(scenario.control_dt)
     sim_dt = float(scenario.sim_dt)
-    label = controller_label(controller)
+    label = controller_label(controller, name)
     timeout = update_timeout if update_timeout is not None else max(0.25, UPDATE_TIMEOUT_PERIODS * control_dt)
     calls_per_step = 4 if scenario.integrator == "RK4" else 1
     calls_per_period = spc * calls_per_step
@@ -170,9 +217,15 @@ def simulate(
     switches = [(int(math.ceil(ts / sim_dt - 1e-9)), mass) for ts, mass in scenario.payload["schedule"] if ts > 0.0]
 
     plant.reset()
-    if configure:
-        controller.configure(plant.arm_info())
-    controller.reset(0.0, JointState(d.qpos[plant.dof].copy(), d.qvel[plant.dof].copy()))
+    try:
+        if configure:
+            controller.configure(plant.arm_info())
+        controller.reset(0.0, JointState(d.qpos[plant.dof].copy(), d.qvel[plant.dof].copy()))
+    except Exception as exc:  # noqa: BLE001 - a faulty plug-in ends its own run, nothing else
+        stage = "configure/reset" if configure else "reset"
+        return _make_result(0, t_all, q_log, qd_log, (ref_q, ref_qd, ref_qdd), tau_log, tau_app_log, mass_log, {},
+                            plant, "failed", f"{label} raised {type(exc).__name__} in {stage}: {exc}", 0.0,
+                            time.perf_counter() - wall0, 0.0)
 
     qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
     row = 0  # next sample to take
@@ -187,6 +240,8 @@ def simulate(
     isfinite = math.isfinite
     float64 = np.float64
     ndarray = np.ndarray
+
+    update_started = [0.0, 0.0]  # perf_counter() at the start of the running update (0: none runs), its t
 
     def sample(dd: mujoco.MjData) -> None:
         nonlocal row, ctrl_time
@@ -214,13 +269,16 @@ def simulate(
         q.flags.writeable = False
         qd.flags.writeable = False
         t0 = perf()
+        update_started[0], update_started[1] = t0, t
         try:
             out = update(t, control_dt, make_state(q, qd), make_ref(ref_q[row], ref_qd[row], ref_qdd[row]))
             tel = telemetry()
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, _Stop):
             raise
         except BaseException as exc:  # noqa: BLE001 - any failure of the plug-in ends its run
             raise _Stop("failed", f"{label} raised {type(exc).__name__}: {exc}", exc) from None
+        finally:
+            update_started[0] = 0.0
         elapsed = perf() - t0
         ctrl_time += elapsed
         if type(out) is ndarray and out.dtype == float64 and out.shape == (2,):
@@ -279,11 +337,13 @@ def simulate(
     bounds = sorted({s for s, _ in switches if 0 < s < n_steps} | {n_steps})
     warning_types = range(len(d.warning))
     ctrl[:] = 0.0
+    watchdog = _Watchdog(update_started, timeout, label, control_dt)
     previous_warning_hook = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(on_warning)
     mujoco.set_mjcb_passive(plant.passive)
     mujoco.set_mjcb_control(control_cb)
     try:
+        watchdog.start()
         step = 0
         sw = 0
         for end in bounds:
@@ -305,6 +365,7 @@ def simulate(
         )
         raise
     finally:
+        watchdog.stop()
         mujoco.set_mjcb_control(None)
         mujoco.set_mjcb_passive(None)
         mujoco.set_mju_user_warning(previous_warning_hook)
@@ -351,3 +412,10 @@ def _make_result(
         wall_time=wall,
         controller_time=ctrl_time,
     )
+
+
+def failed_before_start(scenario: Scenario, plant: Plant, message: str) -> SimResult:
+    """The result of a run whose controller failed before the first sample (no rows)."""
+    z2, z1 = np.zeros((0, 2)), np.zeros(0)
+    return SimResult(t=z1, q=z2, qd=z2, qref=z2, qdref=z2, qddref=z2, tau=z2, tau_applied=z2, tau_d=z2,
+                     payload_mass=z1, status="failed", message=message, t_end=0.0)

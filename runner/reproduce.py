@@ -352,10 +352,9 @@ def claims(results: Mapping[str, dict[str, Any]]) -> list[dict[str, Any]]:
         vals = []
         for key in ("iafc", "slotine_li"):
             with_p, without = _m(results, key, "paper"), _m(results, key, "no-payload")
-            if with_p and without and with_p["status"] == without["status"] == "ok":
-                vals.append(with_p[j]["rms_error_deg_after_transient"] - without[j]["rms_error_deg_after_transient"])
-            else:
-                vals.append(None)
+            a = with_p[j]["rms_error_deg_after_transient"] if with_p and with_p["status"] == "ok" else None
+            b = without[j]["rms_error_deg_after_transient"] if without and without["status"] == "ok" else None
+            vals.append(a - b if a is not None and b is not None else None)
         inc_i.append(vals[0])
         inc_s.append(vals[1])
     a, b = both("rms_error_deg_after_transient")

@@ -261,3 +261,28 @@ def test_halving_sim_dt_changes_paper_metrics_by_less_than_one_percent(spec):
     for j in ("t1", "t2"):
         for k in keys:
             assert out[0][j][k] == pytest.approx(out[1][j][k], rel=0.01), (j, k)
+
+
+def test_update_that_never_returns_is_stopped():
+    class Stuck(Recorder):
+        def update(self, t, dt, state, ref):
+            if t >= 0.01:
+                while True:
+                    pass
+            return np.zeros(2)
+
+    res = simulate(short(), Stuck(), update_timeout=0.2)
+    assert res.status == "failed" and "(stopped)" in res.message and "t = 0.0100 s" in res.message
+    assert mujoco.get_mjcb_control() is None
+    import signal
+
+    assert signal.getitimer(signal.ITIMER_REAL)[0] == 0.0  # the watchdog's timer is off again
+
+
+def test_configure_or_reset_that_raises_fails_the_run():
+    class BadReset(Recorder):
+        def reset(self, t, state):
+            raise RuntimeError("no memory")
+
+    res = simulate(short(), BadReset())
+    assert res.status == "failed" and "RuntimeError in configure/reset: no memory" in res.message and res.n_rows == 0

@@ -573,7 +573,7 @@ FAULT_CASES = [
     ("fault_nan_first", "NaNFirst", "returned non-finite torques [inf, inf] at t = 0.0000 s"),
     ("fault_shape", "WrongShape", "returned torques of shape (3,), expected (2,)"),
     ("fault_type", "NotAnArray", "returned dict, expected an array of 2 torques"),
-    ("fault_slow", "TooSlow", "for one update at t = 0.0100 s, far longer than its control period 0.001 s"),
+    ("fault_slow", "TooSlow", "for one update at t = 0.0100 s"),
 ]
 
 
@@ -630,8 +630,6 @@ def test_a_constructor_that_raises_is_reported_naming_the_plugin(faults_site, mo
     assert not (tmp_path / "o").exists()
 
 
-@pytest.mark.xfail(reason="runner/loop.py calls controller.reset() outside its fault guard (and "
-                          "runner/experiment.py lets non-ValueError exceptions of configure() escape)", strict=False)
 @pytest.mark.parametrize("name", ["fault_resetraises", "fault_configureraises"])
 def test_reset_or_configure_that_raises_fails_the_run(faults_site, monkeypatch, capsys, tmp_path, name):
     monkeypatch.syspath_prepend(str(faults_site))

@@ -1006,7 +1006,7 @@ def register(sub: Any) -> None:
     p.add_argument("file", nargs="?", help="sweep file (TOML)")
     p.add_argument("--out", required=True, help="output directory (a rerun into it resumes)")
     p.add_argument("--controller", action="append", metavar="SPEC", help="controller NAME, module:Class or file.py:Class; repeatable")
-    p.add_argument("--param", action="append", metavar="KEY=VALUE", help="controller parameter for the --controller entries; repeatable")
+    p.add_argument("--param", action="append", metavar="KEY=VALUE", help="controller parameter for every controller of the sweep; repeatable")
     p.add_argument("--param-grid", action="append", metavar="KEY=[V1,V2]", help="controller-parameter grid; repeatable (product)")
     p.add_argument("--params-file", action="append", metavar="FILE", help="parameters file (from tt3000 tune) for the controller it names")
     p.add_argument("--scenario", action="append", metavar="NAME", help="scenario NAME, path.toml, 'suite' or 'suite:GROUP'; repeatable")

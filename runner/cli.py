@@ -56,8 +56,10 @@ def _scenario(name: str, sets: list[str] | None) -> Any:
 def cmd_run(args: argparse.Namespace) -> int:
     from runner.experiment import InputError, execute, prepare
 
+    from runner.tune import load_params_file
+
     scenario = _scenario(args.scenario, args.set)
-    params = _parse_params(args.param)
+    params = {**load_params_file(args.params_file, args.controller), **_parse_params(args.param)}
     try:
         prep = prepare(args.controller, params, scenario)
     except InputError as exc:
@@ -121,6 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="run one controller on one scenario")
     r.add_argument("--controller", required=True, help="NAME (tt3000 list), module:Class or path/file.py:Class")
     r.add_argument("--param", action="append", metavar="KEY=VALUE", help="controller parameter (TOML value); repeatable")
+    r.add_argument("--params-file", metavar="FILE", help="parameters file written by tt3000 tune; --param overrides it")
     r.add_argument("--scenario", required=True, help="built-in NAME or path/to/file.toml")
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key (dotted, TOML value); repeatable")
     r.add_argument("--out", required=True, help="output directory")

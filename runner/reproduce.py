@@ -55,14 +55,23 @@ ENTRIES = (
 )
 
 
-def plan(overrides: Mapping[str, Any] | None = None) -> list[RunSpec]:
-    """Every run of the reproduction, in report order."""
+def plan(overrides: Mapping[str, Any] | None = None, tuned: Mapping[str, dict[str, Any]] | None = None) -> list[RunSpec]:
+    """Every run of the reproduction, in report order.
+
+    ``tuned`` maps a controller spec to parameters from a tuned-gains file: they replace the
+    defaults of that controller's default entry (the entries that pin other parameters keep them).
+    """
     specs = []
     for variant, (_desc, var_over) in VARIANTS.items():
         for e in ENTRIES:
+            params = dict(e.params)
+            label = e.label
+            if tuned and e.controller in tuned and not e.params:
+                params = dict(tuned[e.controller])
+                label = f"{e.label} (tuned gains)"
             specs.append(RunSpec(
-                run_id=f"{e.key}__{variant}", controller=e.controller, params=dict(e.params),
-                scenario="paper", overrides={**var_over, **(overrides or {})}, label=f"{e.label} [{variant}]",
+                run_id=f"{e.key}__{variant}", controller=e.controller, params=params,
+                scenario="paper", overrides={**var_over, **(overrides or {})}, label=f"{label} [{variant}]",
             ))
     return specs
 
@@ -76,6 +85,8 @@ def register(sub: Any) -> None:
     p.add_argument("--out", help="output directory (default runs/reproduce-<timestamp>)")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 2, help="parallel processes (default: cores)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key in every run")
+    p.add_argument("--params-file", action="append", metavar="FILE",
+                   help="tuned-gains file from tt3000 tune for one of the controllers; repeatable")
     p.add_argument("--no-progress", action="store_true", help="no progress line")
     p.set_defaults(func=cmd_reproduce)
 
@@ -99,11 +110,20 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             resolve(e.controller)
         except RegistryError as exc:
             raise UsageError(f"reproduce needs controller '{e.controller}': {exc}") from None
+    from runner.tune import read_params_file
+
+    tuned: dict[str, dict[str, Any]] = {}
+    for f in args.params_file or []:
+        ctrl, params = read_params_file(f)
+        if ctrl not in {e.controller for e in ENTRIES}:
+            raise UsageError(f"--params-file {f!r}: controller {ctrl!r} is not one of reproduce's "
+                             f"({', '.join(sorted({e.controller for e in ENTRIES}))})")
+        tuned[ctrl] = params
     out = Path(args.out) if args.out else Path("runs") / f"reproduce-{time.strftime('%Y%m%d-%H%M%S')}"
     if out.exists() and any(out.iterdir()):
         raise UsageError(f"--out {str(out)!r} exists and is not empty; choose a new directory")
     out.mkdir(parents=True, exist_ok=True)
-    specs = plan(overrides)
+    specs = plan(overrides, tuned)
     t0 = time.perf_counter()
     outcomes = run_many(specs, out / "runs", workers=args.workers, record=True, keep_result=True,
                         total_sim=scenario.duration * len(specs), show_progress=not args.no_progress)
@@ -297,12 +317,27 @@ def _fmt(v: Any, digits: int = 3) -> str:
     return f"{v:.{digits}g}" if abs(v) < 1e-3 or abs(v) >= 1e4 else f"{v:.{digits}f}"
 
 
-def transient_max_error(result: Any, joint: int, window: float = 1.0) -> float | None:
-    """Max |e| in deg over the first ``window`` seconds (the transient of the study's Fig. 4.3/4.6)."""
+def transient_rms_error(result: Any, joint: int, window: float = 1.0) -> float | None:
+    """RMS |e| in deg over the first ``window`` seconds: the transient of the study's Figs. 4.3 and 4.6.
+
+    (The maximum there is the initial error itself, 0.5 and 1.0 rad for every controller.)
+    """
     if result is None or result.n_rows == 0:
         return None
     sel = result.t < window
-    return float(np.max(np.abs(np.degrees(result.qref[sel, joint] - result.q[sel, joint]))))
+    return float(np.sqrt(np.mean(np.degrees(result.qref[sel, joint] - result.q[sel, joint]) ** 2)))
+
+
+def settling_time(result: Any, joint: int, band_deg: float = 1.0) -> float | None:
+    """Seconds until |e| stays within band_deg for the rest of the run (None if it never does)."""
+    if result is None or result.n_rows == 0:
+        return None
+    outside = np.flatnonzero(np.abs(np.degrees(result.qref[:, joint] - result.q[:, joint])) > band_deg)
+    if outside.size == 0:
+        return 0.0
+    if outside[-1] == result.n_rows - 1:
+        return None
+    return float(result.t[outside[-1] + 1])
 
 
 def claims(results: Mapping[str, dict[str, Any]]) -> list[dict[str, Any]]:
@@ -327,11 +362,15 @@ def claims(results: Mapping[str, dict[str, Any]]) -> list[dict[str, Any]]:
     # 1. transient
     ri = results.get("iafc__paper", {}).get("result")
     rs = results.get("slotine_li__paper", {}).get("result")
-    ti = [transient_max_error(ri, j) for j in (0, 1)]
-    ts = [transient_max_error(rs, j) for j in (0, 1)]
+    ti = [transient_rms_error(ri, j) for j in (0, 1)]
+    ts = [transient_rms_error(rs, j) for j in (0, 1)]
+    si = [settling_time(ri, j) for j in (0, 1)]
+    ss = [settling_time(rs, j) for j in (0, 1)]
+    v1, v2 = verdict(ti, ts), verdict(si, ss)
     out.append({"claim": "Transient response improved with IAFC (Figs. 4.3 vs 4.6)",
-                "measure": "max |e| over the first second, paper", "measured": pair_text(ti, ts, "deg"),
-                "verdict": verdict(ti, ts)})
+                "measure": "RMS error over the first second, and the time until |e| stays below 1 deg, paper",
+                "measured": pair_text(ti, ts, "deg") + " | settling: " + pair_text(si, ss, "s"),
+                "verdict": v1 if v1 == v2 else "mixed"})
     # 2. steady-state error
     a, b = both("rms_error_deg_last_period")
     out.append({"claim": "Steady-state errors significantly reduced with IAFC",

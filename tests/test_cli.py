@@ -160,3 +160,28 @@ def test_paper_scenario_is_the_study_and_says_its_assumption():
 def test_scenario_error_type():
     with pytest.raises(ScenarioError, match="key 'payload.offset'"):
         load_scenario("paper", {"payload.offset": [0.0, 0.0]})
+
+
+def test_run_accepts_a_tuned_params_file(tmp_path, capsys):
+    f = tmp_path / "pd.toml"
+    f.write_text('controller = "pd"\n[params]\nkp = 700.0\nkd = 15.0\n')
+    out = tmp_path / "r"
+    assert main(["run", "--controller", "pd", "--params-file", str(f), "--param", "kd=12.0", "--scenario", "paper",
+                 "--set", "duration=0.2", "--out", str(out), "--no-record"]) == 0
+    resolved = json.loads((out / "config.json").read_text())["controller"]["resolved_params"]
+    assert resolved["kp"] == 700.0 and resolved["kd"] == 12.0  # --param overrides the file
+    other = tmp_path / "sl.toml"
+    other.write_text('controller = "slotine_li"\n[params]\nlam = 10.0\n')
+    assert main(["run", "--controller", "pd", "--params-file", str(other), "--scenario", "paper",
+                 "--out", str(tmp_path / "x")]) == 2
+    assert "is for controller 'slotine_li', not 'pd'" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
+def test_reproduce_plan_uses_tuned_gains_for_default_entries_only():
+    from runner.reproduce import plan
+
+    specs = {s.run_id: s for s in plan(tuned={"iafc": {"gamma": 1e5}})}
+    assert specs["iafc__paper"].params == {"gamma": 1e5} and "tuned" in specs["iafc__paper"].label
+    assert specs["iafc-gains-paper__paper"].params == {"gains": "paper"}
+    assert specs["slotine_li__paper"].params == {}

@@ -22,6 +22,24 @@ class UsageError(Exception):
     """Bad input; printed as 'tt3000: error: ...' with exit code 2."""
 
 
+def read_toml_file(path: str | Path, what: str, allowed: Any, hint: str = "") -> dict[str, Any]:
+    """A TOML file's top-level table; UsageError (exit 2) when missing, malformed or with unknown keys."""
+    import tomllib
+
+    p = Path(path)
+    if not p.is_file():
+        raise UsageError(f"{what} {str(p)!r} does not exist")
+    try:
+        raw = tomllib.loads(p.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise UsageError(f"{what} {str(p)!r}: not valid TOML: {exc}") from None
+    unknown = sorted(set(raw) - set(allowed))
+    if unknown:
+        raise UsageError(f"{what} {str(p)!r}: unknown key {', '.join(map(repr, unknown))}; "
+                         f"{hint or 'allowed: ' + ', '.join(allowed)}")
+    return raw
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # argparse's own errors: exit 2 with our prefix
         self.print_usage(sys.stderr)
@@ -29,19 +47,12 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _parse_params(items: list[str] | None) -> dict[str, Any]:
-    from runner.scenario import ScenarioError, parse_value
+    from runner.scenario import ScenarioError, parse_assignments
 
-    out: dict[str, Any] = {}
-    for item in items or []:
-        key, sep, text = item.partition("=")
-        key = key.strip()
-        if not sep or not key:
-            raise UsageError(f"--param {item!r}: expected KEY=VALUE, e.g. --param kp=500")
-        try:
-            out[key] = parse_value(text.strip())
-        except ScenarioError as exc:
-            raise UsageError(f"--param {key}: {exc}") from None
-    return out
+    try:
+        return parse_assignments(items, "--param", "kp=500")
+    except ScenarioError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def _scenario(name: str, sets: list[str] | None) -> Any:

@@ -332,19 +332,24 @@ def parse_value(text: str) -> Any:
         raise ScenarioError(f"value {text!r} is not a TOML value (examples: 2.0, [1, 2], \"text\", [[0, 0], [1, 2.0]])") from None
 
 
-def parse_overrides(items: list[str] | None) -> dict[str, Any]:
-    """``["a.b=1", ...]`` -> ``{"a.b": 1}``; raises ScenarioError naming a malformed item."""
+def parse_assignments(items: list[str] | None, flag: str = "--set", example: str = "duration=2.0") -> dict[str, Any]:
+    """``["a.b=1", ...]`` -> ``{"a.b": 1}`` (TOML values); ScenarioError naming the flag and a malformed item."""
     out: dict[str, Any] = {}
     for item in items or []:
         key, sep, text = item.partition("=")
         key = key.strip()
         if not sep or not key:
-            raise ScenarioError(f"--set {item!r}: expected KEY=VALUE, e.g. --set duration=2.0")
+            raise ScenarioError(f"{flag} {item!r}: expected KEY=VALUE, e.g. {flag} {example}")
         try:
             out[key] = parse_value(text.strip())
         except ScenarioError as exc:
-            raise ScenarioError(f"--set {key}: {exc}") from None
+            raise ScenarioError(f"{flag} {key}: {exc}") from None
     return out
+
+
+def parse_overrides(items: list[str] | None) -> dict[str, Any]:
+    """``--set`` items: ``["a.b=1", ...]`` -> ``{"a.b": 1}``; raises ScenarioError naming a malformed item."""
+    return parse_assignments(items, "--set", "duration=2.0")
 
 
 def load_scenario(name_or_path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:

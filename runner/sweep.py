@@ -77,14 +77,13 @@ import sys
 import tempfile
 import threading
 import time
-import tomllib
 import traceback
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from runner.cli import UsageError
+from runner.cli import UsageError, read_toml_file
 
 SEED_RULES = ("derived", "literal")
 BACKENDS = ("local", "dask")
@@ -208,20 +207,13 @@ def _parse_seeds(value: Any, where: str) -> list[int]:
 
 
 def _parse_grid_items(items: list[str] | None, flag: str) -> dict[str, list[Any]]:
-    from runner.scenario import ScenarioError, parse_value
+    from runner.scenario import ScenarioError, parse_assignments
 
-    out: dict[str, list[Any]] = {}
-    for item in items or []:
-        key, sep, text = item.partition("=")
-        key = key.strip()
-        if not sep or not key:
-            raise UsageError(f"{flag} {item!r}: expected KEY=[v1, v2, ...], e.g. {flag} kp=[500, 1500]")
-        try:
-            values = parse_value(text.strip())
-        except ScenarioError as exc:
-            raise UsageError(f"{flag} {key}: {exc}") from None
-        out[key] = _grid_values(values, f"{flag} {key}")
-    return out
+    try:
+        raw = parse_assignments(items, flag, "kp=[500, 1500]")
+    except ScenarioError as exc:
+        raise UsageError(str(exc)) from None
+    return {key: _grid_values(values, f"{flag} {key}") for key, values in raw.items()}
 
 
 def _grid_values(values: Any, where: str) -> list[Any]:
@@ -251,16 +243,7 @@ def _looks_like_path(s: str) -> bool:
 def spec_from_file(path: str | Path) -> tuple[dict[str, Any], Path]:
     """The raw table of a sweep file and its folder (relative paths in it are relative to it)."""
     p = Path(path)
-    if not p.is_file():
-        raise UsageError(f"sweep file {str(p)!r} does not exist")
-    try:
-        raw = tomllib.loads(p.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise UsageError(f"sweep file {str(p)!r}: not valid TOML: {exc}") from None
-    unknown = sorted(set(raw) - set(_TOP_KEYS))
-    if unknown:
-        raise UsageError(f"sweep file {str(p)!r}: unknown key {', '.join(map(repr, unknown))}; allowed: {', '.join(_TOP_KEYS)}")
-    return raw, p.parent
+    return read_toml_file(p, "sweep file", _TOP_KEYS), p.parent
 
 
 def _controller_entries(raw: Any, base: Path | None, where: str) -> list[ControllerEntry]:

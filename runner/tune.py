@@ -39,7 +39,6 @@ import math
 import os
 import sys
 import time
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from runner.cli import UsageError
+from runner.cli import UsageError, read_toml_file
 
 METHODS = ("es", "random")
 DEFAULT_OBJECTIVE = "rms_error_deg_after_transient"
@@ -64,16 +63,8 @@ _FILE_KEYS = ("controller", "params", "tune")
 def read_params_file(path: str | Path) -> tuple[str | None, dict[str, Any]]:
     """(controller named in the file or None, its ``[params]`` table); UsageError naming the problem."""
     p = Path(path)
-    if not p.is_file():
-        raise UsageError(f"params file {str(p)!r} does not exist")
-    try:
-        raw = tomllib.loads(p.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise UsageError(f"params file {str(p)!r}: not valid TOML: {exc}") from None
-    unknown = sorted(set(raw) - set(_FILE_KEYS))
-    if unknown:
-        raise UsageError(f"params file {str(p)!r}: unknown key {', '.join(map(repr, unknown))}; "
-                         f"expected 'controller' (optional), a [params] table and (ignored) [tune]")
+    raw = read_toml_file(p, "params file", _FILE_KEYS,
+                         "expected 'controller' (optional), a [params] table and (ignored) [tune]")
     params = raw.get("params")
     if not isinstance(params, dict):
         raise UsageError(f"params file {str(p)!r}: no [params] table (e.g. [params] kp = 500.0)")

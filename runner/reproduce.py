@@ -368,8 +368,8 @@ def claims(results: Mapping[str, dict[str, Any]]) -> list[dict[str, Any]]:
     ss = [settling_time(rs, j) for j in (0, 1)]
     v1, v2 = verdict(ti, ts), verdict(si, ss)
     out.append({"claim": "Transient response improved with IAFC (Figs. 4.3 vs 4.6)",
-                "measure": "RMS error over the first second, and the time until |e| stays below 1 deg, paper",
-                "measured": pair_text(ti, ts, "deg") + " | settling: " + pair_text(si, ss, "s"),
+                "measure": "RMS error over the first second, and the time until the error stays within 1 deg, paper",
+                "measured": pair_text(ti, ts, "deg") + "; settling: " + pair_text(si, ss, "s"),
                 "verdict": v1 if v1 == v2 else "mixed"})
     # 2. steady-state error
     a, b = both("rms_error_deg_last_period")
@@ -383,7 +383,7 @@ def claims(results: Mapping[str, dict[str, Any]]) -> list[dict[str, Any]]:
     v2 = verdict(a2, b2)
     out.append({"claim": "Magnitude of the control torque significantly reduced with IAFC",
                 "measure": "RMS and peak torque, paper",
-                "measured": pair_text(a, b, "N m RMS") + " | peak: " + pair_text(a2, b2, "N m"),
+                "measured": pair_text(a, b, "N m RMS") + "; peak: " + pair_text(a2, b2, "N m"),
                 "verdict": v if v == v2 else "mixed"})
     # 4. robustness to mass variation: error increase caused by the payload changes
     inc_i, inc_s = [], []
@@ -401,7 +401,7 @@ def claims(results: Mapping[str, dict[str, Any]]) -> list[dict[str, Any]]:
     absolute = verdict(a, b)
     out.append({"claim": "IAFC outperforms Slotine-Li under mass variation",
                 "measure": "RMS error after the first second with payload changes (paper), and its change against the no-payload variant",
-                "measured": pair_text(a, b, "deg") + " | change caused by the payload: " + pair_text(inc_i, inc_s, "deg"),
+                "measured": pair_text(a, b, "deg") + "; change caused by the payload: " + pair_text(inc_i, inc_s, "deg"),
                 "verdict": absolute if absolute == rob else "mixed"})
     # 5. Theorem 1: always smaller steady-state error
     rows = []
@@ -435,6 +435,7 @@ def build_report(specs: list[RunSpec], results: Mapping[str, dict[str, Any]], ov
     lines += ["", "IAFC here is the default configuration (adaptation gains tuned so that learning acts within a run, "
               "linguistic prior); the study's printed gains are the run `iafc-gains-paper`, and the zero-knowledge "
               "start is `iafc-prior-none` (tables below).", ""]
+    lines += findings(results)
     lines += ["## Metrics per controller and variant", ""]
     for variant, (desc, _o) in VARIANTS.items():
         lines += [f"### {variant}: {desc}", "",
@@ -471,6 +472,89 @@ def build_report(specs: list[RunSpec], results: Mapping[str, dict[str, Any]], ov
               f"- {figures_note}",
               "- `runs/<run>/`: config.json, timeseries.csv, metrics.json, recording.rrd of each run.", ""]
     return "\n".join(lines)
+
+
+def _after(results: Mapping[str, dict[str, Any]], key: str, variant: str) -> list[float | None]:
+    m = _m(results, key, variant)
+    if not m or m["status"] != "ok":
+        return [None, None]
+    return [m[j]["rms_error_deg_after_transient"] for j in ("t1", "t2")]
+
+
+def findings(results: Mapping[str, dict[str, Any]]) -> list[str]:
+    """What separates the causes: the variants side by side, and what the numbers say, computed."""
+    lines = ["## What the runs show", "",
+             "RMS error after the first second (deg, T1 / T2) in each variant: the payload and the disturbance "
+             "switched on and off separately.", "",
+             "| run | " + " | ".join(VARIANTS) + " |", "|---|" + "---|" * len(VARIANTS)]
+    for e in ENTRIES:
+        cells = []
+        for variant in VARIANTS:
+            m = _m(results, e.key, variant)
+            if m is None or m["status"] != "ok":
+                cells.append(m["status"] if m else "failed")
+            else:
+                a, b = _after(results, e.key, variant)
+                cells.append(f"{_fmt(a)} / {_fmt(b)}")
+        lines.append(f"| {e.key} | " + " | ".join(cells) + " |")
+    lines.append("")
+
+    def ratio_text(a: list[float | None], b: list[float | None]) -> str:
+        parts = []
+        for j, x, y in zip(("T1", "T2"), a, b):
+            parts.append(f"{j} {_fmt(x)} vs {_fmt(y)} deg" if x is not None and y is not None else f"{j} n/a")
+        return ", ".join(parts)
+
+    bullets = []
+    for key, name in (("slotine_li", "Slotine-Li"), ("iafc", "IAFC")):
+        pay = [None if x is None or y is None else x - y for x, y in zip(_after(results, key, "paper"), _after(results, key, "no-payload"))]
+        dist = [None if x is None or y is None else x - y for x, y in zip(_after(results, key, "paper"), _after(results, key, "no-disturbance"))]
+        bullets.append(f"- {name}: the payload changes add {_fmt(pay[0])} / {_fmt(pay[1])} deg of RMS error, the disturbance "
+                       f"{_fmt(dist[0])} / {_fmt(dist[1])} deg (T1 / T2; paper minus the variant without it).")
+    prior = [_m(results, k, "paper") for k in ("iafc", "iafc-prior-none", "iafc-gains-paper")]
+    if all(m and m["status"] == "ok" for m in prior):
+        last = [[m[j]["rms_error_deg_last_period"] for j in ("t1", "t2")] for m in prior]
+        better = all(x < y for x, y in zip(last[0], last[1]))
+        worse = all(x > y for x, y in zip(last[0], last[1]))
+        bullets.append(f"- IAFC's linguistic prior (eq. 4.2 at the rule centres) against a zero-knowledge start, steady state on "
+                       f"paper: {ratio_text(last[0], last[1])}: the prior "
+                       f"{'helps' if better else ('hurts' if worse else 'is mixed')} once adaptation acts (the study says it helps).")
+        bullets.append(f"- IAFC with the study's printed gains (gamma = alpha = 5): steady state {ratio_text(last[2], last[0])} against "
+                       "the tuned default. With a normalised fuzzy basis each consequent adapts at gamma times its "
+                       "membership, so the printed gamma learns far too slowly for a 10 s run.")
+    sl = results.get("slotine_li__paper", {}).get("result")
+    if sl is not None and sl.n_rows and "a_hat/fv_plus_t1" in sl.telemetry:
+        fv = [float(sl.telemetry[f"a_hat/fv_plus_t{j}"][-1]) for j in (1, 2)]
+        bullets.append(f"- On the periodic orbit the disturbance 100 sin(2 pi t) is in phase with the desired velocity "
+                       f"(qd_m = A 2 pi sin 2 pi t): it looks like negative viscous friction, and Slotine-Li's viscous estimates "
+                       f"absorb it (f_v+ ends at {fv[0]:.1f} and {fv[1]:.1f} N m s/rad for T1 and T2, identified +10.95 and "
+                       "+8.59). A disturbance at another frequency cannot be absorbed this way (suite member "
+                       "suite-disturbance-incommensurate).")
+    bullets.append(torque_budget())
+    return lines + bullets + [""]
+
+
+def torque_budget(payload: float = 2.0) -> str:
+    """Friction, inertial and payload torques along the paper reference, from the nominal model (RMS, N m)."""
+    from runner.loop import reference
+    from runner.plant import nominal_model
+    from runner.scenario import load_scenario
+
+    sc = load_scenario("paper")
+    nom = nominal_model()
+    heavy = nom.with_payload(payload)
+    t = np.arange(0.0, 1.0 / sc.reference["frequency_hz"], sc.control_dt)
+    q, qd, qdd = reference(sc, t)
+    fr = np.array([nom.friction.torque(v) for v in qd])
+    inertial = np.array([nom.inverse_dynamics(a, b, c, friction=False) for a, b, c in zip(q, qd, qdd)])
+    extra = np.array([heavy.inverse_dynamics(a, b, c, friction=False) for a, b, c in zip(q, qd, qdd)]) - inertial
+    rms = (lambda x: np.sqrt(np.mean(x**2, axis=0)))
+    f, i, x = rms(fr), rms(inertial), rms(extra)
+    dist = np.abs(np.array(sc.disturbance["amplitude"], dtype=float)) / np.sqrt(2.0)
+    return (f"- Torque budget along the paper reference (nominal model, RMS over one period, T1 / T2): friction "
+            f"{f[0]:.1f} / {f[1]:.1f} N m, inertial and Coriolis {i[0]:.1f} / {i[1]:.1f} N m, the {payload:g} kg payload "
+            f"{x[0]:.1f} / {x[1]:.1f} N m, the disturbance {dist[0]:.1f} / {dist[1]:.1f} N m: the payload is the "
+            "smallest term, which is why it moves the tracking error least.")
 
 
 def verdict_summary(specs: list[RunSpec], results: Mapping[str, dict[str, Any]]) -> str:

@@ -144,3 +144,31 @@ def test_reproduce_refuses_a_non_empty_out_dir(tmp_path, capsys):
     assert (tmp_path / "x" / "f").read_text() == "keep me"
     assert main(["reproduce", "--out", str(tmp_path / "y"), "--set", "durationn=0.1"]) == 2
     assert not (tmp_path / "y").exists()
+
+
+def test_report_tables_are_well_formed(reproduced):
+    """Every Markdown table row has as many cells as its header (no stray '|' inside a cell)."""
+    tables = 0
+    for block in (reproduced / "report.md").read_text().split("\n\n"):
+        lines = [line for line in block.splitlines() if line.startswith("|")]
+        if lines:
+            tables += 1
+            assert len({line.count("|") for line in lines}) == 1, lines[0]
+    assert tables >= 6
+
+
+def test_torque_budget_matches_an_independent_computation():
+    """The report's torque budget against eq. 4.2 written out here."""
+    import math
+
+    from runner.reproduce import torque_budget
+
+    text = torque_budget()
+    t = np.arange(0.0, 1.0, 0.001)
+    w = 2 * math.pi
+    amp = np.radians([30.0, 45.0])
+    qd = amp[None, :] * w * np.sin(w * t)[:, None]
+    fr = np.where(qd > 0, np.array([10.9504, 8.5941]) * qd + np.array([8.1348, 4.2454]), 0.0) + np.where(
+        qd < 0, np.array([11.49036, 7.9495]) * qd + np.array([-7.2718, -4.2873]), 0.0)
+    rms = np.sqrt(np.mean(fr**2, axis=0))
+    assert f"friction {rms[0]:.1f} / {rms[1]:.1f} N m" in text

@@ -3,7 +3,10 @@
 tau = M_hat(q) (qdd_m + Kv e_dot + Kp e) + h_hat(q, qd) + F_hat(qd),  e = q_m - q,
 
 with M_hat, h_hat and F_hat from ArmInfo's nominal model: eq. 4.2 and its identified friction, by
-default evaluated at the measured velocity.  Eq. 4.2's M_hat is indefinite for |q2| < 25.4 deg
+default evaluated at the desired velocity (feedforward).  At the measured velocity the discontinuous
+Coulomb term switches with every sampled sign change of qd near a reversal and chatters: with exact
+inertia knowledge the steady-state error is 0.46 / 1.18 deg that way, 0.02 / 0.05 deg as feedforward
+(no disturbance, no payload; tests/test_baselines.py).  Eq. 4.2's M_hat is indefinite for |q2| < 25.4 deg
 (PAPER.md, erratum 1): this baseline shows what that imperfect knowledge costs.  The gains are in
 acceleration space, so they scale with the inertia.  ``payload`` (kg) adds an assumed point mass at
 the tool flange to the nominal model (a designer who knows the load); default 0.  ``min_eig``
@@ -13,6 +16,7 @@ make; default 0 keeps eq. 4.2 as printed.
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar
 
 import numpy as np
@@ -28,7 +32,7 @@ class ComputedTorque(ControllerBase):
     params: ClassVar[dict[str, Param]] = {
         "kp": Param(500.0, "proportional gain, 1/s^2 (one or per joint)", kind="vector", low=0.0, tune=(50.0, 5000.0)),
         "kv": Param(45.0, "derivative gain, 1/s (one or per joint)", kind="vector", low=0.0, tune=(5.0, 150.0)),
-        "friction": Param("measured", "friction compensation at the 'measured' or 'desired' velocity, or 'none'",
+        "friction": Param("desired", "friction compensation at the 'desired' or 'measured' velocity, or 'none'",
                           kind="str", choices=("measured", "desired", "none")),
         "payload": Param(0.0, "assumed payload at the flange in the nominal model, kg", low=0.0),
         "min_eig": Param(0.0, "eigenvalue floor applied to M_hat, kg m^2 (0: eq. 4.2 as printed)", low=0.0),
@@ -66,8 +70,15 @@ class ComputedTorque(ControllerBase):
 
 
 def _eigen_floor(M: np.ndarray, floor: float) -> np.ndarray:
-    """The symmetric 2x2 M with its eigenvalues raised to at least floor (same eigenvectors)."""
-    w, V = np.linalg.eigh(M)
-    if w[0] >= floor:
+    """The symmetric 2x2 M with its eigenvalues raised to at least floor (same eigenvectors), closed form."""
+    a, b, d = float(M[0, 0]), float(M[0, 1]), float(M[1, 1])
+    half_tr, r = 0.5 * (a + d), math.hypot(0.5 * (a - d), b)
+    lo, hi = half_tr - r, half_tr + r
+    if lo >= floor:
         return M
-    return (V * np.maximum(w, floor)) @ V.T
+    if r == 0.0:
+        return np.diag([max(lo, floor)] * 2)
+    # M = lo P_lo + hi P_hi with P_hi = (M - lo I) / (hi - lo); raise lo to the floor
+    lo2, hi2 = max(lo, floor), max(hi, floor)
+    p_hi = (M - lo * np.eye(2)) / (hi - lo)
+    return lo2 * (np.eye(2) - p_hi) + hi2 * p_hi

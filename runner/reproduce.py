@@ -49,7 +49,7 @@ ENTRIES = (
     Entry("iafc-prior-none", "iafc", {"prior": "none"}, "IAFC, prior = none"),
     Entry("iafc-gains-paper", "iafc", {"gains": "paper"}, "IAFC, the study's printed gains"),
     Entry("slotine_li", "slotine_li", {}, "Slotine-Li (a_hat(0) from the nominal model)"),
-    Entry("computed_torque", "computed_torque", {}, "computed torque on eq. 4.2 as printed"),
+    Entry("computed_torque", "computed_torque", {}, "computed torque on eq. 4.2 as printed, friction feedforward"),
     Entry("computed_torque-min_eig", "computed_torque", {"min_eig": 0.03}, "computed torque, M_hat eigenvalues >= 0.03"),
     Entry("pd", "pd", {}, "joint PD"),
 )
@@ -459,7 +459,8 @@ def build_report(specs: list[RunSpec], results: Mapping[str, dict[str, Any]], ov
               "1. Eq. 4.2's inertia matrix is not physical (a2 (a1 - a2) < a3^2; indefinite for |q2| < 25.4 deg). "
               "The plant is the nearest physically consistent fit (models/README.md: lambda_min = 0.030 kg m^2, "
               "entries within 0.104 kg m^2). The controllers are given eq. 4.2 as printed as their nominal model, "
-              "which is why plain computed torque on it is unstable near q2 = 0.",
+              "so computed torque on it runs on an indefinite M_hat near q2 = 0 (compare computed_torque with "
+              "computed_torque-min_eig, whose M_hat eigenvalues are floored at 0.03 kg m^2).",
               "2. The study's mass profile (its Figure 4.2) is missing. Assumed: 2 kg picked at t = 2 s (arm at home), "
               "placed at 4.5 s, picked at 6 s, placed at 8.5 s (runner/scenarios/paper.toml).",
               "3. The study's error dynamics print A with rows [Kp Kv]; a stable A needs [-Kp -Kv] (used here).",

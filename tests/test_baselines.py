@@ -1,0 +1,107 @@
+"""The baselines (PD, computed torque) against formulas written out here, and in closed loop."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from controllers.base import ConfigError, JointState, Reference
+from controllers.computed_torque import ComputedTorque, _eigen_floor
+from controllers.pd import PD
+from models import fit_inertia
+from runner.loop import simulate
+from runner.metrics import compute_metrics
+from runner.plant import Plant
+from runner.scenario import load_scenario
+
+FRICTION = {"fvm": np.array([11.49036, 7.9495]), "fvp": np.array([10.9504, 8.5941]),
+            "fcm": np.array([-7.2718, -4.2873]), "fcp": np.array([8.1348, 4.2454])}
+
+
+def eq42_tau(q, qd, qdd, a=(0.653, 0.204, 0.335)):
+    a1, a2, a3 = a
+    c, s = math.cos(q[1]), math.sin(q[1])
+    M = np.array([[a1 + 2 * a3 * c, a2 + a3 * c], [a2 + a3 * c, a2]])
+    h = np.array([-a3 * (2 * qd[0] * qd[1] + qd[1] ** 2) * s, a3 * qd[0] ** 2 * s])
+    f = np.where(qd > 0, FRICTION["fvp"] * qd + FRICTION["fcp"], 0.0) + np.where(qd < 0, FRICTION["fvm"] * qd + FRICTION["fcm"], 0.0)
+    return M @ qdd + h + f
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return Plant(load_scenario("paper")).arm_info()
+
+
+def test_pd_is_the_pd_law(arm):
+    c = PD(kp=[100.0, 50.0], kd=[3.0, 2.0])
+    c.configure(arm)
+    st, ref = JointState([0.1, -0.2], [0.5, 1.0]), Reference([0.3, 0.1], [0.0, -1.0], [2.0, 3.0])
+    np.testing.assert_allclose(c.update(0.0, 0.001, st, ref), [100 * 0.2 + 3 * -0.5, 50 * 0.3 + 2 * -2.0])
+
+
+def test_computed_torque_is_eq42_inverse_dynamics(arm):
+    c = ComputedTorque(kp=400.0, kv=30.0, friction="measured")
+    c.configure(arm)
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        q, qd, qm, qdm, qddm = (rng.uniform(-2, 2, 2) for _ in range(5))
+        v = qddm + 30.0 * (qdm - qd) + 400.0 * (qm - q)
+        got = c.update(0.0, 0.001, JointState(q, qd), Reference(qm, qdm, qddm))
+        np.testing.assert_allclose(got, eq42_tau(q, qd, v), rtol=1e-12, atol=1e-9)
+
+
+def test_eigen_floor_against_numpy():
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        A = rng.normal(size=(2, 2))
+        M = A + A.T
+        w, V = np.linalg.eigh(M)
+        np.testing.assert_allclose(_eigen_floor(M, 0.3), (V * np.maximum(w, 0.3)) @ V.T, atol=1e-12)
+
+
+def test_computed_torque_with_exact_knowledge_tracks(arm):
+    """Given the plant's fitted inertia (not eq. 4.2), computed torque makes e'' + Kv e' + Kp e ~ 0."""
+    fit = fit_inertia.fit()
+    truth = dataclasses.replace(arm.nominal, a1=fit.b1, a2=fit.b2, a3=fit.b3, a4=fit.b2 + fit.j2)
+    sc = load_scenario("paper", {"disturbance.amplitude": [0.0, 0.0], "payload.schedule": [[0.0, 0.0]], "duration": 3.0})
+
+    class Informed(ComputedTorque):
+        def configure(self, a):
+            super().configure(dataclasses.replace(a, nominal=truth))
+
+    res = simulate(sc, Informed())
+    m = compute_metrics(res, sc)
+    assert res.status == "ok"
+    assert m["t1"]["rms_error_deg_last_period"] < 0.2 and m["t2"]["rms_error_deg_last_period"] < 0.2
+
+
+def test_computed_torque_feedforward_friction(arm):
+    """Default: friction at the desired velocity (feedforward), not the measured one."""
+    c = ComputedTorque()
+    c.configure(arm)
+    q, qd, qm, qdm, qddm = np.array([0.2, 0.4]), np.array([0.3, -0.2]), np.array([0.25, 0.3]), np.array([-0.5, 0.6]), np.zeros(2)
+    v = 45.0 * (qdm - qd) + 500.0 * (qm - q)
+    f_des = np.where(qdm > 0, FRICTION["fvp"] * qdm + FRICTION["fcp"], FRICTION["fvm"] * qdm + FRICTION["fcm"])
+    f_meas = np.where(qd > 0, FRICTION["fvp"] * qd + FRICTION["fcp"], FRICTION["fvm"] * qd + FRICTION["fcm"])
+    np.testing.assert_allclose(c.update(0.0, 0.001, JointState(q, qd), Reference(qm, qdm, qddm)),
+                               eq42_tau(q, qd, v) - f_meas + f_des, rtol=1e-12)
+
+
+def test_computed_torque_on_eq42_with_measured_friction_diverges():
+    """Erratum 1 made visible: with eq. 4.2's indefinite M_hat and friction compensated at the measured
+    velocity, computed torque diverges on paper; flooring M_hat's eigenvalues removes it."""
+    sc = load_scenario("paper", {"duration": 3.0})
+    assert simulate(sc, ComputedTorque(friction="measured")).status == "diverged"
+    assert simulate(sc, ComputedTorque(friction="measured", min_eig=0.03)).status == "ok"
+
+
+def test_unknown_and_bad_parameters_name_the_key():
+    with pytest.raises(ConfigError, match="'kq'"):
+        PD(kq=1.0)
+    with pytest.raises(ConfigError, match="parameter 'friction'"):
+        ComputedTorque(friction="sometimes")
+    with pytest.raises(ConfigError, match="parameter 'kp'"):
+        PD(kp=-1.0)

@@ -12,7 +12,8 @@ and are checked against the project's targets:
 * an IAFC run of ``paper`` costs at most 3x the PD run; Slotine-Li at most 2x;
 * writing the recording adds at most 10 % to a run (a run: simulation and its outputs
   config.json, timeseries.csv, metrics.json);
-* 2 workers finish a sweep of 8 runs at least 1.7x faster than 1.
+* 2 workers finish a sweep of 8 runs (``tt3000 sweep``, 8 replicates of pd on paper) at least 1.7x
+  faster than 1.
 
 Exit code 0 when every target is met, 1 otherwise.
 """
@@ -37,11 +38,11 @@ import numpy as np  # noqa: E402
 
 from runner.experiment import execute, geometry, prepare, versions  # noqa: E402
 from runner.loop import simulate  # noqa: E402
-from runner.parallel import RunSpec, run_many  # noqa: E402
 from runner.plant import Plant  # noqa: E402
 from runner.recording import write_run_recording  # noqa: E402
 from runner.registry import discover, instantiate  # noqa: E402
 from runner.scenario import load_scenario  # noqa: E402
+from runner.sweep import build_spec, run_sweep  # noqa: E402
 
 
 class ZeroTorque:
@@ -98,13 +99,13 @@ def time_outputs(scenario: Any, tmp: Path) -> tuple[float, float]:
 
 
 def time_sweep(workers: int, tmp: Path, k: int) -> float:
-    specs = [RunSpec(f"run{i}", "pd", {}, "paper", {"seed": i}) for i in range(8)]
-    out = tmp / f"sweep-{workers}-{k}"
+    """Seconds for ``tt3000 sweep`` of 8 pd runs of paper (8 replicates) into a fresh directory."""
+    spec = build_spec({"controllers": ["pd"], "scenarios": ["paper"], "seeds": 8})
     t0 = time.perf_counter()
-    results = run_many(specs, out, workers=workers, record=False, show_progress=False)
+    outcome = run_sweep(spec, tmp / f"sweep-{workers}-{k}", workers=workers, progress=False)
     elapsed = time.perf_counter() - t0
-    if any(r["status"] != "ok" for r in results):
-        raise SystemExit("benchmark sweep had a failing run")
+    if outcome.counts != {"ok": 8}:
+        raise SystemExit(f"benchmark sweep did not finish 8 runs ok: {outcome.counts}")
     return elapsed
 
 

@@ -47,7 +47,8 @@ def _init_worker(queue: Any) -> None:
     os.environ.setdefault("MUJOCO_GL", "disable")
 
 
-PRELOAD = ["runner.experiment", "runner.parallel", "controllers.base"]
+PRELOAD = ["runner.experiment", "runner.parallel", "runner.sweep", "runner.registry", "controllers.base",
+           "controllers.pd", "controllers.computed_torque", "controllers.slotine_li", "controllers.iafc"]
 
 
 def worker_context() -> Any:

@@ -478,10 +478,12 @@ def test_broken_and_conflicting_plugins_break_nothing_else(plugin_env, monkeypat
 
 
 def _can_build_wheels(python: str) -> bool:
-    code = ("import importlib.util as u, sys; ok = all(u.find_spec(m) for m in ('pip', 'setuptools')) and "
-            "bool(u.find_spec('wheel') or u.find_spec('setuptools.command.bdist_wheel')); sys.exit(0 if ok else 1)")
+    # setuptools first: probing pip before importing setuptools trips setuptools' distutils shim
+    code = ("import setuptools, importlib.util as u, sys; "
+            "ok = bool(u.find_spec('wheel') or u.find_spec('setuptools.command.bdist_wheel')); sys.exit(0 if ok else 1)")
     try:
-        return subprocess.run([python, "-c", code], capture_output=True, timeout=60).returncode == 0
+        ok = subprocess.run([python, "-c", code], capture_output=True, timeout=60).returncode == 0
+        return ok and subprocess.run([python, "-m", "pip", "--version"], capture_output=True, timeout=60).returncode == 0
     except (OSError, subprocess.TimeoutExpired):
         return False
 

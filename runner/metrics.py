@@ -1,7 +1,10 @@
 """Metrics of a run: pure numpy on the logged arrays (one row per control period).
 
 Every metric is per joint (keys ``t1``, ``t2``).  Error e = q_ref - q (the study's sign), in degrees.
-Torque is the controller's command tau (N m).  ``dt`` is the control period.
+Torque tau is the torque the actuators applied (N m): the controller's command after the
+scenario's control delay and torque saturation (equal to the command when both are off); the
+command's own RMS and peak are ``rms_torque_commanded`` and ``max_torque_commanded``.  ``dt`` is the
+control period.
 
 =============================  =========  ==========================================================
 key                            unit       definition
@@ -21,6 +24,8 @@ max_torque                     N m        max |tau|
 control_energy                 N^2 m^2 s  integral of tau^2 dt
 torque_total_variation         N m        sum |tau[k+1] - tau[k]| (chattering)
 torque_rate_rms                N m/s      sqrt(mean ((tau[k+1] - tau[k]) / dt)^2) (chattering)
+rms_torque_commanded           N m        sqrt(mean u^2) of the controller's command u
+max_torque_commanded           N m        max |u|
 recovery_time_s                s          per payload switch: time after the switch until |e| stays
                                           below max(2 x the pre-switch RMS error, 0.1 deg) for the
                                           rest of the segment; null if it never does
@@ -72,8 +77,10 @@ JOINT_METRICS: dict[str, MetricInfo] = {
     "ise": MetricInfo("rad^2 s", "nonneg", "lower", "integral of e^2"),
     "iae": MetricInfo("rad s", "nonneg", "lower", "integral of |e|"),
     "itae": MetricInfo("rad s^2", "nonneg", "lower", "integral of t |e|"),
-    "rms_torque": MetricInfo("N m", "nonneg", "lower", "RMS of the commanded torque"),
-    "max_torque": MetricInfo("N m", "nonneg", "lower", "peak |commanded torque|"),
+    "rms_torque": MetricInfo("N m", "nonneg", "lower", "RMS of the applied torque"),
+    "max_torque": MetricInfo("N m", "nonneg", "lower", "peak |applied torque|"),
+    "rms_torque_commanded": MetricInfo("N m", "nonneg", "lower", "RMS of the commanded torque"),
+    "max_torque_commanded": MetricInfo("N m", "nonneg", "lower", "peak |commanded torque|"),
     "control_energy": MetricInfo("N^2 m^2 s", "nonneg", "lower", "integral of tau^2"),
     "torque_total_variation": MetricInfo("N m", "nonneg", "lower", "total variation of tau (chattering)"),
     "torque_rate_rms": MetricInfo("N m/s", "nonneg", "lower", "RMS rate of tau (chattering)"),
@@ -132,7 +139,10 @@ def compute_metrics(result: SimResult, scenario: Scenario, transient_s: float = 
     t = result.t
     e = result.qref - result.q
     e_deg = np.degrees(e)
-    tau = result.tau
+    # Torque metrics use the torque the actuator applied (after delay and saturation): a controller
+    # that clips its own command and one that leaves it to the actuator are judged alike.
+    tau = result.tau_applied
+    tau_cmd = result.tau
     window = last_period_window(scenario)
     t_stop = float(t[-1]) + dt if t.size else 0.0
     last = t >= t_stop - window - 1e-9 if t.size else np.zeros(0, bool)
@@ -163,6 +173,8 @@ def compute_metrics(result: SimResult, scenario: Scenario, transient_s: float = 
             "control_energy": float(np.sum(tj * tj) * dt),
             "torque_total_variation": float(np.sum(np.abs(dtau))),
             "torque_rate_rms": _rms(dtau / dt),
+            "rms_torque_commanded": _rms(tau_cmd[:, j]),
+            "max_torque_commanded": _max_abs(tau_cmd[:, j]),
             "recovery_time_s": recovery_times(t, edj, switches, t_stop),
             "mean_error_deg_last_period": float(np.mean(edj[last])) if complete and np.any(last) else math.nan,
         }

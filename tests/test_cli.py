@@ -37,7 +37,7 @@ def test_run_writes_all_outputs(tmp_path):
         # independent recomputation from the CSV
         e = np.degrees(ts[f"qref_{j}"] - ts[f"q_{j}"])
         assert metrics[j]["rms_error_deg"] == pytest.approx(np.sqrt(np.mean(e**2)), rel=1e-12)
-        assert metrics[j]["max_torque"] == pytest.approx(np.max(np.abs(ts[f"tau_{j}"])), rel=1e-12)
+        assert metrics[j]["max_torque"] == pytest.approx(np.max(np.abs(ts[f"tau_applied_{j}"])), rel=1e-12)
         last = ts["t"] >= 0.5 - 1e-9
         assert metrics[j]["rms_error_deg_last_period"] == pytest.approx(np.sqrt(np.mean(e[last] ** 2)), rel=1e-12)
     config = json.loads((out / "config.json").read_text())
@@ -185,3 +185,14 @@ def test_reproduce_plan_uses_tuned_gains_for_default_entries_only():
     assert specs["iafc__paper"].params == {"gamma": 1e5} and "tuned" in specs["iafc__paper"].label
     assert specs["iafc-gains-paper__paper"].params == {"gains": "paper"}
     assert specs["slotine_li__paper"].params == {}
+
+
+def test_torque_metrics_use_the_applied_torque(tmp_path):
+    out = tmp_path / "sat"
+    assert main(["run", "--controller", "pd", "--scenario", "paper", "--set", "duration=1.0", "--set", "limits.torque=[50.0, 30.0]",
+                 "--out", str(out), "--no-record"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    ts = read_timeseries_csv(out / "timeseries.csv")
+    for j, lim in (("t1", 50.0), ("t2", 30.0)):
+        assert m[j]["max_torque"] == pytest.approx(lim) and m[j]["max_torque_commanded"] > 5 * lim
+        assert m[j]["rms_torque"] == pytest.approx(np.sqrt(np.mean(np.clip(ts[f"tau_{j}"], -lim, lim) ** 2)), rel=1e-12)

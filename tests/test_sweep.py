@@ -65,7 +65,7 @@ def test_small_sweep_writes_runs_and_index(serial_sweep):
         ts = read_timeseries_csv(d / "timeseries.csv")
         e = np.degrees(ts["qref_t2"] - ts["q_t2"])
         assert float(r["t2.rms_error_deg"]) == pytest.approx(np.sqrt(np.mean(e**2)), rel=1e-12)
-        assert float(r["t1.max_torque"]) == pytest.approx(np.max(np.abs(ts["tau_t1"])), rel=1e-12)
+        assert float(r["t1.max_torque"]) == pytest.approx(np.max(np.abs(ts["tau_applied_t1"])), rel=1e-12)
 
 
 def test_seed_rule(serial_sweep):

@@ -22,6 +22,21 @@ class UsageError(Exception):
     """Bad input; printed as 'tt3000: error: ...' with exit code 2."""
 
 
+def check_out_dir(path: str | Path, flag: str = "--out") -> Path:
+    """An output directory that can be created (or exists as a directory) and written; else UsageError."""
+    p = Path(path)
+    probe = p
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        raise UsageError(f"{flag} {str(p)!r}: {str(probe)!r} is a file, not a directory; choose another path")
+    if probe.exists() and not os.access(probe, os.W_OK | os.X_OK):
+        raise UsageError(f"{flag} {str(p)!r}: {str(probe)!r} is not writable; choose another path")
+    return p
+
+
 def read_toml_file(path: str | Path, what: str, allowed: Any, hint: str = "") -> dict[str, Any]:
     """A TOML file's top-level table; UsageError (exit 2) when missing, malformed or with unknown keys."""
     import tomllib
@@ -33,6 +48,10 @@ def read_toml_file(path: str | Path, what: str, allowed: Any, hint: str = "") ->
         raw = tomllib.loads(p.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise UsageError(f"{what} {str(p)!r}: not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise UsageError(f"{what} {str(p)!r}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
+    except OSError as exc:
+        raise UsageError(f"{what} {str(p)!r}: cannot be read: {exc.strerror or exc}") from None
     unknown = sorted(set(raw) - set(allowed))
     if unknown:
         raise UsageError(f"{what} {str(p)!r}: unknown key {', '.join(map(repr, unknown))}; "
@@ -75,9 +94,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         prep = prepare(args.controller, params, scenario)
     except InputError as exc:
         raise UsageError(str(exc)) from None
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {str(out)!r} exists and is not a directory; choose another path")
+    out = check_out_dir(args.out)
     try:
         _result, metrics = execute(prep, out, record=not args.no_record)
     except KeyboardInterrupt as exc:

@@ -130,5 +130,7 @@ def write_outputs(prep: Prepared, result: SimResult, metrics: dict[str, Any], ou
     if record:
         title = f"{prep.spec} on {prep.scenario.data['name']} "
         write_run_recording(out_dir / "recording.rrd", result, geometry(prep.plant), config, title=title)
+    else:  # a recording of an earlier run in this directory would no longer match these outputs
+        (out_dir / "recording.rrd").unlink(missing_ok=True)
     # metrics.json last: its presence marks a finished run (sweeps resume on it).
     write_json(out_dir / "metrics.json", metrics)

@@ -48,7 +48,7 @@ from typing import Any
 
 import numpy as np
 
-from runner.cli import UsageError
+from runner.cli import UsageError, check_out_dir
 
 DEFAULT_TOLERANCES = {"rms_error_deg_after_transient": 1.0}
 HEADLINE = ("rms_error_deg_after_transient", "max_error_deg_after_transient", "rms_error_deg_last_period",
@@ -204,6 +204,9 @@ def build(rows: list[dict[str, str]], metrics: list[str] | None = None, toleranc
         raise UsageError(f"--confidence {confidence}: expected a level in (0, 1), e.g. 0.95")
     if not rows:
         raise UsageError("the sweep index has no runs")
+    missing = [k for k in ("entry", "case", "replicate", "status") if k not in rows[0]]
+    if missing:
+        raise UsageError(f"not a sweep index (tt3000 sweep's index.csv): no column {', '.join(map(repr, missing))}")
     entries: list[str] = []
     cases: list[str] = []
     case_group: dict[str, str] = {}
@@ -437,7 +440,7 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
     src = Path(args.sweep)
     rows = read_index(src)
     board = build(rows, args.metric, _parse_tols(args.tol), args.confidence)
-    out = Path(args.out) if args.out else (src if src.is_dir() else src.parent)
+    out = check_out_dir(Path(args.out) if args.out else (src if src.is_dir() else src.parent))
     paths = write(board, out, str(src))
     if len(board.suite_versions) > 1:
         print(f"tt3000: warning: the index mixes suite versions {', '.join(board.suite_versions)}", file=sys.stderr)

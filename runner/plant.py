@@ -19,6 +19,7 @@ The MJCF carries both the symmetric parts (so the file alone is a usable model) 
 
 from __future__ import annotations
 
+import functools
 import math
 
 import mujoco
@@ -38,6 +39,14 @@ class PlantError(RuntimeError):
 def load_model() -> mujoco.MjModel:
     """The MJCF model as shipped (no scenario applied)."""
     return mujoco.MjModel.from_xml_path(str(models.MODEL_PATH))
+
+
+@functools.cache
+def joint_ranges() -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """(lower, upper) limits of t1, t2 in rad, from the model file."""
+    m = load_model()
+    ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in JOINTS]
+    return tuple(float(m.jnt_range[i][0]) for i in ids), tuple(float(m.jnt_range[i][1]) for i in ids)
 
 
 def _numeric(m: mujoco.MjModel, name: str) -> np.ndarray:

@@ -119,7 +119,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             raise UsageError(f"--params-file {f!r}: controller {ctrl!r} is not one of reproduce's "
                              f"({', '.join(sorted({e.controller for e in ENTRIES}))})")
         tuned[ctrl] = params
-    out = Path(args.out) if args.out else Path("runs") / f"reproduce-{time.strftime('%Y%m%d-%H%M%S')}"
+    from runner.cli import check_out_dir
+
+    out = check_out_dir(Path(args.out) if args.out else Path("runs") / f"reproduce-{time.strftime('%Y%m%d-%H%M%S')}")
     if out.exists() and any(out.iterdir()):
         raise UsageError(f"--out {str(out)!r} exists and is not empty; choose a new directory")
     out.mkdir(parents=True, exist_ok=True)

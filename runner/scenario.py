@@ -102,11 +102,15 @@ _SCHEMA: dict[str, dict[str, tuple[str, Any]]] = {
 }
 
 INTEGRATORS = ("Euler", "implicit", "implicitfast", "RK4")
+#: Smallest physics step, s.
+MIN_SIM_DT = 1e-5
+#: Most control periods one run may have (the logged arrays are held in memory).
+MAX_CONTROL_PERIODS = 2_000_000
 REFERENCE_KINDS = ("cosine", "hold")
 
 _DOC = {
     "duration": "a duration in s, > 0",
-    "sim_dt": "a physics step in s, > 0 and <= 0.01",
+    "sim_dt": "a physics step in s, between 1e-05 and 0.01",
     "control_dt": "a control period in s, a whole multiple of sim_dt",
     "integrator": f"one of {', '.join(INTEGRATORS)}",
     "seed": "an integer >= 0",
@@ -114,7 +118,7 @@ _DOC = {
     "reference.kind": f"one of {', '.join(REFERENCE_KINDS)}",
     "reference.frequency_hz": "a frequency in Hz, > 0",
     "disturbance.frequency_hz": "a frequency in Hz, >= 0",
-    "payload.radius": "a radius in m, > 0",
+    "payload.radius": "a radius in m, > 0 and <= 0.5",
     "limits.torque": "torque limits in N m, > 0 (inf = off)",
     "limits.control_delay": "an integer number of control periods >= 0",
 }
@@ -254,14 +258,22 @@ def _positive(data: dict[str, Any], key: str, allow_zero: bool = False) -> None:
 def _check(d: dict[str, Any]) -> None:
     for key in ("duration", "sim_dt", "control_dt", "max_velocity"):
         _positive(d, key)
-    if d["sim_dt"] > 0.01:
-        raise ScenarioError(f"key 'sim_dt': {d['sim_dt']!r} is too large; expected {_DOC['sim_dt']}")
+    if not MIN_SIM_DT <= d["sim_dt"] <= 0.01:
+        raise ScenarioError(f"key 'sim_dt': {d['sim_dt']!r} is out of range; expected {_DOC['sim_dt']}")
     ratio = d["control_dt"] / d["sim_dt"]
     if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
         raise ScenarioError(
             f"key 'control_dt': {d['control_dt']!r} is not a whole multiple of sim_dt = {d['sim_dt']!r}; "
             f"expected {_DOC['control_dt']} (e.g. {d['sim_dt'] * max(1, round(ratio))!r})"
         )
+    if d["duration"] < d["control_dt"] * (1 - 1e-9):
+        raise ScenarioError(f"key 'duration': {d['duration']!r} is shorter than one control period "
+                            f"(control_dt = {d['control_dt']!r}); expected at least one period")
+    periods = d["duration"] / d["control_dt"]
+    if periods > MAX_CONTROL_PERIODS:
+        raise ScenarioError(f"key 'duration': {d['duration']!r} s is {periods:.3g} control periods; at most "
+                            f"{MAX_CONTROL_PERIODS:,} fit in memory (e.g. {MAX_CONTROL_PERIODS * d['control_dt']:g} s "
+                            "at this control_dt); split the run")
     if d["integrator"] not in INTEGRATORS:
         raise ScenarioError(f"key 'integrator': {d['integrator']!r} is not allowed; expected {_DOC['integrator']}")
     if d["seed"] < 0:
@@ -294,6 +306,8 @@ def _check(d: dict[str, Any]) -> None:
     if not all(math.isfinite(v) for v in d["payload"]["offset"]) or max(abs(v) for v in d["payload"]["offset"]) > 0.5:
         raise ScenarioError(f"key 'payload.offset': {d['payload']['offset']!r}; expected 3 finite numbers in m, each within +-0.5")
     _positive(d, "payload.radius")
+    if d["payload"]["radius"] > 0.5:
+        raise ScenarioError(f"key 'payload.radius': {d['payload']['radius']!r}; expected {_DOC['payload.radius']}")
     for key in ("q_std", "qd_std"):
         if not all(math.isfinite(v) and v >= 0 for v in d["noise"][key]):
             raise ScenarioError(f"key 'noise.{key}': {d['noise'][key]!r}; expected standard deviations >= 0, one per joint")
@@ -301,6 +315,7 @@ def _check(d: dict[str, Any]) -> None:
         raise ScenarioError(f"key 'limits.torque': {d['limits']['torque']!r}; expected {_DOC['limits.torque']}")
     if d["limits"]["control_delay"] < 0:
         raise ScenarioError(f"key 'limits.control_delay': expected {_DOC['limits.control_delay']}")
+    _check_joint_range(d)
     plant = d["plant"]
     if not all(math.isfinite(v) and v >= 0 for v in plant["friction_scale"]):
         raise ScenarioError(f"key 'plant.friction_scale': {plant['friction_scale']!r}; expected factors >= 0, one per joint")
@@ -308,6 +323,24 @@ def _check(d: dict[str, Any]) -> None:
         v = plant[key]
         if not math.isfinite(v) or v <= 0 or v > 10:
             raise ScenarioError(f"key 'plant.{key}': {v!r}; expected a factor in (0, 10]")
+
+
+def _check_joint_range(d: dict[str, Any]) -> None:
+    """q0 and the whole reference inside the model's joint ranges (the arm has hard stops there)."""
+    from runner.plant import joint_ranges
+
+    lo, hi = joint_ranges()
+    ref = d["reference"]
+    for i, (q, a, b) in enumerate(zip(d["q0"], lo, hi)):
+        if not a <= q <= b:
+            raise ScenarioError(f"key 'q0': joint {i + 1} starts at {q!r} rad, outside its range "
+                                f"[{a:.4f}, {b:.4f}] rad (the arm's hard stops)")
+        if ref["kind"] == "cosine":
+            peak = 2.0 * math.radians(ref["amplitude_deg"][i])
+            if not a <= peak <= b:
+                raise ScenarioError(
+                    f"key 'reference.amplitude_deg': joint {i + 1} would be asked to reach {math.degrees(peak):.1f} deg, "
+                    f"outside its range [{math.degrees(a):.1f}, {math.degrees(b):.1f}] deg (q_m spans 0 .. 2 x amplitude)")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -371,6 +404,10 @@ def load_scenario(name_or_path: str | Path, overrides: dict[str, Any] | None = N
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"scenario {source!r}: not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"scenario {source!r}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
+    except OSError as exc:
+        raise ScenarioError(f"scenario {source!r}: cannot be read: {exc.strerror or exc}") from None
     if overrides:
         for dotted in overrides:
             section, _, key = dotted.rpartition(".")

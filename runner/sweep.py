@@ -83,7 +83,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from runner.cli import UsageError, read_toml_file
+from runner.cli import UsageError, check_out_dir, read_toml_file
 
 SEED_RULES = ("derived", "literal")
 BACKENDS = ("local", "dask")
@@ -1027,9 +1027,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         if len(tasks) > 10:
             print(f"  ... and {len(tasks) - 10} more")
         return 0
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {str(out)!r} exists and is not a directory")
+    out = check_out_dir(args.out)
     outcome = run_sweep(spec, out, workers=workers, backend=backend, address=address, force=args.force,
                         retry_failed=args.retry_failed, progress=not args.quiet)
     counts = ", ".join(f"{k} {v}" for k, v in sorted(outcome.counts.items())) or "none"

@@ -46,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from runner.cli import UsageError, read_toml_file
+from runner.cli import UsageError, check_out_dir, read_toml_file
 
 METHODS = ("es", "random")
 DEFAULT_OBJECTIVE = "rms_error_deg_after_transient"
@@ -395,6 +395,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     single = out.suffix == ".toml"
+    check_out_dir(out.parent if single else out)
     if single and len(args.controller) > 1:
         raise UsageError(f"--out {str(out)!r} is one file; with several --controller give a directory")
     if args.budget < 1:

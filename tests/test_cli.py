@@ -89,6 +89,12 @@ BAD_SCENARIOS = [
     ("[disturbance]\namplitude = \"big\"\n", "disturbance.amplitude"),
     ("[noise]\nq_std = [-1.0, 0.0]\n", "noise.q_std"),
     ("duration = [\n", "not valid TOML"),
+    ("sim_dt = 1e-12\ncontrol_dt = 1e-12\n", "sim_dt"),
+    ("duration = 1e-9\n", "shorter than one control period"),
+    ("duration = 1e9\n", "fit in memory"),
+    ("[payload]\nradius = 1e300\n", "payload.radius"),
+    ("q0 = [3.0, 0.0]\n", "hard stops"),
+    ("[reference]\namplitude_deg = [100.0, 10.0]\n", "reference.amplitude_deg"),
 ]
 
 
@@ -196,3 +202,22 @@ def test_torque_metrics_use_the_applied_torque(tmp_path):
     for j, lim in (("t1", 50.0), ("t2", 30.0)):
         assert m[j]["max_torque"] == pytest.approx(lim) and m[j]["max_torque_commanded"] > 5 * lim
         assert m[j]["rms_torque"] == pytest.approx(np.sqrt(np.mean(np.clip(ts[f"tau_{j}"], -lim, lim) ** 2)), rel=1e-12)
+
+
+def test_non_utf8_scenario_and_unwritable_out_exit_2(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_bytes(b"\xff\xfe\x00 duration = 1")
+    assert main(["run", "--controller", "pd", "--scenario", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "not a UTF-8 text file" in capsys.readouterr().err
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert main(["run", "--controller", "pd", "--scenario", "paper", "--out", str(blocker / "sub")]) == 2
+    assert "is a file, not a directory" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_no_record_removes_a_stale_recording(tmp_path):
+    out = tmp_path / "r"
+    args = ["run", "--controller", "pd", "--scenario", "paper", "--set", "duration=0.1", "--out", str(out)]
+    assert main(args) == 0 and (out / "recording.rrd").exists()
+    assert main([*args, "--no-record"]) == 0 and not (out / "recording.rrd").exists()

@@ -35,8 +35,9 @@ __all__ = ["FuzzyGrid", "SharedBasis"]
 
 #: Inputs are clipped to this many set spacings beyond the outermost centres before evaluation.
 #: Out there the edge set's share of its input is 1 - O(exp(-2 * CLIP_SPACINGS)) (about 1e-18), so
-#: the clip does not change xi in double precision, and every exponent stays above -(CLIP_SPACINGS + 1)^2,
-#: far from underflow: xi is finite for any finite input.
+#: the clip does not change xi in double precision.  Each input's exponents are shifted so that its
+#: nearest set has membership exp(0) = 1 before normalising (the ratio is unchanged), so no width,
+#: however narrow, underflows to 0/0: xi is finite for any finite input.
 CLIP_SPACINGS = 20.0
 
 
@@ -157,6 +158,9 @@ class FuzzyGrid:
         z -= self._cflat
         z *= self._inv_sflat
         z *= z
+        # Normalised memberships are unchanged by a common factor per input: shift each input's
+        # exponents so its nearest set has exp(0) = 1, and no input can underflow to 0/0.
+        z -= np.minimum.reduceat(z, self._starts)[self._idx]
         np.negative(z, out=z)
         np.exp(z, out=z)
         sums = np.add.reduceat(z, self._starts)
@@ -197,7 +201,8 @@ class FuzzyGrid:
         out = np.ones((xs.shape[0], 1))
         for i in range(self.n_inputs):
             z = (xs[:, i : i + 1] - self.centres[i][None, :]) * (0.0 if np.isinf(self.sigmas[i]) else 1.0 / self.sigmas[i])
-            mu = np.exp(-(z * z))
+            z2 = z * z
+            mu = np.exp(-(z2 - z2.min(axis=1, keepdims=True)))
             nu = mu / mu.sum(axis=1, keepdims=True)
             out = (out[:, :, None] * nu[:, None, :]).reshape(xs.shape[0], -1)
         return out
@@ -211,7 +216,8 @@ class FuzzyGrid:
         with np.errstate(divide="ignore"):
             inv = np.where(np.isinf(self.sigmas), 0.0, 1.0 / self.sigmas)
         z = (x[None, :] - self.rule_centres()) * inv[None, :]
-        w = np.exp(-(z * z)).prod(axis=1)
+        e = (z * z).sum(axis=1)
+        w = np.exp(-(e - e.min()))
         return w / w.sum()
 
     def rule_centres(self) -> np.ndarray:
@@ -327,6 +333,7 @@ class SharedBasis:
             z -= self._cflat
             z *= self._inv
             z *= z
+            z -= np.minimum.reduceat(z, self._starts)[self._idx]  # no underflow (see FuzzyGrid._nu)
             np.negative(z, out=z)
             np.exp(z, out=z)
             sums = np.add.reduceat(z, self._starts)

@@ -43,3 +43,22 @@ class ConstantTorque:
 @pytest.fixture
 def constant_torque():
     return ConstantTorque
+
+
+@pytest.fixture(autouse=True)
+def _fail_on_mujoco_warning():
+    """menagerie's lesson: every MuJoCo warning fails the test that caused it.
+
+    simulate() installs its own hook while it runs (a warning there is a divergence, reported in
+    the result) and restores this one afterwards; direct mj_step/mj_forward calls land here.
+    """
+    import mujoco
+
+    seen: list[str] = []
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda text: seen.append(str(text).strip()))
+    try:
+        yield seen
+    finally:
+        mujoco.set_mju_user_warning(previous)
+    assert not seen, f"MuJoCo warned during this test: {seen}"

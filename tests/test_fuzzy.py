@@ -227,3 +227,18 @@ def test_wrong_shapes_are_rejected():
         g.value(np.zeros(8), [0.5, 0.5])
     with pytest.raises(ValueError, match=r"\(N, 2\)"):
         g.basis_batch(np.zeros((4, 3)))
+
+
+def test_narrow_sets_far_from_every_centre_stay_finite():
+    """Found in review: width 0.05 made every membership underflow far from the centres (0/0)."""
+    from controllers.fuzzy import FuzzyGrid
+
+    g = FuzzyGrid([-1.0, 0.0], [1.0, 1.0], [41, 5], width=0.01)
+    for x in ([0.025, 0.5], [50.0, -3.0], [-1e6, 1e6], [0.0125, 0.125]):
+        xi = g.basis(x)
+        assert np.all(np.isfinite(xi)) and xi.sum() == pytest.approx(1.0)
+        np.testing.assert_allclose(xi, g.basis_full(x), atol=1e-12)
+        np.testing.assert_allclose(xi, g.basis_batch(np.array([x]))[0], atol=1e-12)
+    # halfway between two sets of a narrow grid: the two share the input equally
+    nu = g.memberships([0.025, 0.5])[0]
+    assert nu[20] == pytest.approx(0.5) and nu[21] == pytest.approx(0.5)

@@ -207,3 +207,13 @@ def test_model_steps_without_warnings(constant_torque):
     sc = load_scenario("paper", {"duration": 2.0})
     res = simulate(sc, constant_torque([20.0, -8.0]))
     assert res.status == "ok", res.message
+
+
+def test_a_mujoco_warning_is_caught_by_the_suite(md, _fail_on_mujoco_warning):
+    """The autouse fixture records warnings of direct MuJoCo calls (and would fail the test)."""
+    m, _ = md
+    d = mujoco.MjData(m)
+    d.ctrl[0] = 1e300  # MuJoCo warns: bad control
+    mujoco.mj_step(m, d)
+    assert _fail_on_mujoco_warning and "CTRL" in _fail_on_mujoco_warning[0].upper()
+    _fail_on_mujoco_warning.clear()  # this test wanted the warning

@@ -195,6 +195,7 @@ def simulate(
     qd_log = np.zeros((n_ctrl, n))
     tau_log = np.zeros((n_ctrl, n))
     tau_app_log = np.zeros((n_ctrl, n))
+    taud_log = np.zeros((n_ctrl, n))
     mass_log = np.zeros(n_ctrl)
     tel_log: dict[str, np.ndarray] = {}
 
@@ -223,11 +224,11 @@ def simulate(
         controller.reset(0.0, JointState(d.qpos[plant.dof].copy(), d.qvel[plant.dof].copy()))
     except Exception as exc:  # noqa: BLE001 - a faulty plug-in ends its own run, nothing else
         stage = "configure/reset" if configure else "reset"
-        return _make_result(0, t_all, q_log, qd_log, (ref_q, ref_qd, ref_qdd), tau_log, tau_app_log, mass_log, {},
+        return _make_result(0, t_all, q_log, qd_log, (ref_q, ref_qd, ref_qdd), tau_log, tau_app_log, taud_log, mass_log, {},
                             plant, "failed", f"{label} raised {type(exc).__name__} in {stage}: {exc}", 0.0,
                             time.perf_counter() - wall0, 0.0)
 
-    qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
+    qpos, qvel, ctrl, qfrc_applied = d.qpos, d.qvel, d.ctrl, d.qfrc_applied
     row = 0  # next sample to take
     countdown = 0  # callback calls until the next sample
     ctrl_time = 0.0
@@ -263,6 +264,7 @@ def simulate(
         qd = qvel.copy()
         q_log[row] = q
         qd_log[row] = qd
+        taud_log[row] = qfrc_applied  # the disturbance the plant's passive callback applies in this step
         if noisy:
             q += rng.normal(0.0, 1.0, n) * q_std
             qd += rng.normal(0.0, 1.0, n) * qd_std
@@ -360,7 +362,7 @@ def simulate(
         status, message = stop.status, stop.message
     except KeyboardInterrupt as exc:
         exc.result = _make_result(  # type: ignore[attr-defined]
-            row, t_all, q_log, qd_log, (ref_q, ref_qd, ref_qdd), tau_log, tau_app_log, mass_log, tel_log,
+            row, t_all, q_log, qd_log, (ref_q, ref_qd, ref_qdd), tau_log, tau_app_log, taud_log, mass_log, tel_log,
             plant, "failed", "interrupted (Ctrl-C)", float(d.time), time.perf_counter() - wall0, ctrl_time,
         )
         raise
@@ -370,7 +372,7 @@ def simulate(
         mujoco.set_mjcb_passive(None)
         mujoco.set_mju_user_warning(previous_warning_hook)
     return _make_result(
-        row, t_all, q_log, qd_log, (ref_q, ref_qd, ref_qdd), tau_log, tau_app_log, mass_log, tel_log,
+        row, t_all, q_log, qd_log, (ref_q, ref_qd, ref_qdd), tau_log, tau_app_log, taud_log, mass_log, tel_log,
         plant, status, message, float(d.time), time.perf_counter() - wall0, ctrl_time,
     )
 
@@ -383,6 +385,7 @@ def _make_result(
     refs: tuple[np.ndarray, np.ndarray, np.ndarray],
     tau_log: np.ndarray,
     tau_app_log: np.ndarray,
+    taud_log: np.ndarray,
     mass_log: np.ndarray,
     tel_log: Mapping[str, np.ndarray],
     plant: Plant,
@@ -393,7 +396,6 @@ def _make_result(
     ctrl_time: float,
 ) -> SimResult:
     t = t_all[:rows].copy()
-    dist = np.outer(np.sin(plant._dist_w * t + plant._dist_phase), plant._dist_amp)
     return SimResult(
         t=t,
         q=q_log[:rows].copy(),
@@ -403,7 +405,7 @@ def _make_result(
         qddref=refs[2][:rows].copy(),
         tau=tau_log[:rows].copy(),
         tau_applied=tau_app_log[:rows].copy(),
-        tau_d=dist,
+        tau_d=taud_log[:rows].copy(),
         payload_mass=mass_log[:rows].copy(),
         telemetry={k: v[:rows].copy() for k, v in tel_log.items()},
         status=status,

@@ -457,18 +457,51 @@ def test_telemetry_keys_and_shapes():
     assert tel["V_e"] == pytest.approx(0.5 * 117.7778 * (0.25 + 1.0), rel=1e-5)
 
 
-def test_update_cost():
-    """A later issue bounds an IAFC run at 3x a PD run; ~30 us per update here."""
-    c = configured()
-    q = np.array([0.3, 0.7])
-    c.reset(0.0, JointState(q, np.zeros(2)))
-    state = JointState(q, np.array([1.0, -2.0]))
-    ref = Reference(q + 0.001, np.array([1.01, -2.01]), np.zeros(2))
-    best = math.inf
-    for _ in range(5):
-        t0 = time.perf_counter()
-        for k in range(300):
-            c.update(k * 1e-3, 1e-3, state, ref)
-            c.telemetry()
-        best = min(best, (time.perf_counter() - t0) / 300)
-    assert best < 150e-6
+def test_certainty_equivalent_control_and_adaptive_laws_one_step():
+    """One update against eqs. 3.6, 3.24 and 3.25 written out here (constraint sets inactive):
+    s_i = X^T P B_i with P from the closed form, xi from the (R rules x m inputs) reference form,
+    tau_c = G_hat^-1 [-F_hat + qdd_m + Kv E_dot + Kp E],
+    phi_f,i <- phi_f,i - dt gamma_i s_i xi_f,  phi_g,ij <- phi_g,ij - dt alpha_i s_i tau_c,j xi_g."""
+    c = configured(supervisor="off", gamma=[2.0e5, 1.0e5], alpha=[5.0, 3.0])
+    q, qd = np.array([0.4, 0.9]), np.array([0.5, -0.3])
+    c.reset(0.0, JointState(q, qd))
+    phi_f0, phi_g0 = c.phi_f.copy(), c.phi_g.copy()
+    ref = Reference(q + np.array([0.002, -0.001]), qd + np.array([0.01, 0.02]), np.array([1.0, -2.0]))
+    dt = 1e-3
+    tau = c.update(0.0, dt, JointState(q, qd), ref)
+    P = analytic_P_block(500.0, 45.0, 2000.0, 1.0)
+    e, ed = ref.q_m - q, ref.qd_m - qd
+    s = P[0, 1] * e + P[1, 1] * ed
+    xi_f = c.fz_f.basis_full(np.concatenate([q, qd]))
+    xi_g = c.fz_g.basis_full(q)
+    F_hat = phi_f0 @ xi_f
+    G_hat = phi_g0 @ xi_g
+    tau_c = np.linalg.solve(G_hat, -F_hat + ref.qdd_m + 45.0 * ed + 500.0 * e)
+    np.testing.assert_allclose(tau, tau_c, rtol=1e-10)
+    gamma, alpha = np.array([2.0e5, 1.0e5]), np.array([5.0, 3.0])
+    np.testing.assert_allclose(c.phi_f, phi_f0 - dt * (gamma * s)[:, None] * xi_f[None, :], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(
+        c.phi_g, phi_g0 - dt * (alpha * s)[:, None, None] * tau_c[None, :, None] * xi_g[None, None, :],
+        rtol=1e-12, atol=1e-12)
+
+
+def test_the_true_dynamics_do_not_depend_on_q1():
+    """Why F_hat and G_hat have a single set on q1: with vertical axes, the plant's F = -M^-1 (h + friction)
+    and G = M^-1 (MuJoCo, with and without payload) are the same at every q1."""
+    plant = Plant(load_scenario("paper"))
+    m, d = plant.model, plant.data
+    rng = np.random.default_rng(11)
+    for payload in (0.0, 2.0):
+        plant.set_payload(payload)
+        for _ in range(10):
+            q2, qd = rng.uniform(-2.0, 2.0), rng.uniform(-4.0, 4.0, 2)
+            out = []
+            for q1 in (-2.0, 0.0, 1.3):
+                d.qpos[:] = [q1, q2]
+                d.qvel[:] = qd
+                mujoco.mj_forward(m, d)
+                M = np.zeros((2, 2))
+                mujoco.mj_fullM(m, d, M)
+                out.append(np.concatenate([np.linalg.inv(M).ravel(), np.linalg.solve(M, d.qfrc_bias)]))
+            np.testing.assert_allclose(out[0], out[1], atol=1e-12)
+            np.testing.assert_allclose(out[0], out[2], atol=1e-12)

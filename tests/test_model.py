@@ -58,8 +58,16 @@ def test_model_names_and_structure(md):
 
 
 def test_model_found_from_installed_package():
-    assert models.MODEL_PATH.is_file()
-    assert (models.MODEL_DIR / "README.md").is_file()
+    """The model and the built-in scenarios are package data: listed in the installed distribution's
+    files (a wheel install, as CI makes) and found through importlib.resources either way."""
+    import importlib.metadata as md
+
+    assert models.MODEL_PATH.is_file() and (models.MODEL_DIR / "README.md").is_file()
+    files = {str(f) for f in (md.files("tt3000-bench") or [])}
+    editable = not any(f.startswith("models/") for f in files)
+    if editable:
+        pytest.skip("editable install: package data is read from the checkout")
+    assert {"models/tt3000.xml", "models/README.md", "models/fit_inertia.py", "runner/scenarios/paper.toml"} <= files
 
 
 def test_no_gravity_torque(md):
@@ -169,24 +177,28 @@ def test_payload_point_mass_matches_nominal_model_formula():
 
 
 def test_payload_switch_takes_effect_on_the_next_step():
-    sc = load_scenario("paper", {"payload.schedule": [[0.0, 0.0]]})
+    """The first step after set_payload accelerates the arm as the loaded rigid body (formula), not the old one."""
+    # Euler: d.qacc after the step is the acceleration at the step's start state (RK4's is its last stage)
+    sc = load_scenario("paper", {"payload.schedule": [[0.0, 0.0]], "disturbance.amplitude": [0.0, 0.0],
+                                 "integrator": "Euler"})
     plant = Plant(sc)
     plant.reset()
     m, d = plant.model, plant.data
+    M0 = full_m(m, d, [0.4, 0.9])  # unloaded, at rest
+    l1, l2 = plant.arm_info().nominal.link_lengths
+    mass, r, c, s_ = 2.0, plant.payload_radius, math.cos(0.9), math.sin(0.9)
+    ip = 0.4 * mass * r * r
+    dM = np.array([[ip + mass * (l1 * l1 + l2 * l2 + 2 * l1 * l2 * c), ip + mass * (l2 * l2 + l1 * l2 * c)],
+                   [ip + mass * (l2 * l2 + l1 * l2 * c), ip + mass * l2 * l2]])
+    d.qpos[:] = [0.4, 0.9]
+    d.qvel[:] = 0.0
+    plant.set_payload(mass)
+    d.ctrl[:] = [30.0, 20.0]  # above the stiction levels: the arm breaks away
     mujoco.mj_step(m, d)
-    before = plant.mass_matrix().copy()
-    plant.set_payload(2.0)
-    q_saved = d.qpos.copy()
-    mujoco.mj_step(m, d)  # M of this step is computed at q_saved with the new mass
-    np.testing.assert_array_equal(plant.data.qpos.shape, q_saved.shape)
-    after = plant.mass_matrix()
-    M_check = np.zeros((2, 2))
-    d2 = mujoco.MjData(m)
-    d2.qpos[:] = d.qpos
-    mujoco.mj_forward(m, d2)
-    mujoco.mj_fullM(m, d2, M_check)
-    np.testing.assert_allclose(after, M_check, atol=1e-12)
-    assert after[1, 1] - before[1, 1] > 0.1  # 2 kg at 0.3 m: +0.18 kg m^2 on M22
+    # at rest the bias is zero; qacc = M^-1 (tau + passive + constraint) with the loaded M
+    rhs = d.ctrl + d.qfrc_passive + d.qfrc_constraint
+    np.testing.assert_allclose(d.qacc, np.linalg.solve(M0 + dM, rhs), rtol=1e-9)
+    assert not np.allclose(d.qacc, np.linalg.solve(M0, rhs), rtol=1e-3)
 
 
 def test_set_payload_keeps_the_state():

@@ -172,3 +172,27 @@ def test_torque_budget_matches_an_independent_computation():
         qd < 0, np.array([11.49036, 7.9495]) * qd + np.array([-7.2718, -4.2873]), 0.0)
     rms = np.sqrt(np.mean(fr**2, axis=0))
     assert f"friction {rms[0]:.1f} / {rms[1]:.1f} N m" in text
+
+
+def test_recording_animates_the_arm_and_holds_the_telemetry(reproduced):
+    """The 3D arm's link rotations are the logged joint angles; telemetry series equal the CSV's."""
+    from rerun.chunk import RrdReader
+
+    run = "iafc__paper"
+    ts = read_timeseries_csv(reproduced / "runs" / run / "timeseries.csv")
+    quats: dict[str, np.ndarray] = {}
+    for chunk in RrdReader(str(reproduced / "reproduce.rrd")).stream().to_chunks():
+        path = str(chunk.entity_path)
+        if path in (f"/runs/{run}/arm/link1", f"/runs/{run}/arm/link1/link2"):
+            b = chunk.to_record_batch()
+            q = np.array([v[0] for v in b.column("Transform3D:quaternion").to_pylist()], dtype=float)
+            t = b.column("sim_time").cast("int64").to_numpy(zero_copy_only=False) * 1e-9
+            quats[path] = q[np.argsort(t, kind="stable")]
+    for path, joint in ((f"/runs/{run}/arm/link1", "q_t1"), (f"/runs/{run}/arm/link1/link2", "q_t2")):
+        q = quats[path]
+        angle = 2.0 * np.arctan2(q[:, 2], q[:, 3])  # rotation about z
+        np.testing.assert_allclose(np.angle(np.exp(1j * (angle - ts[joint]))), 0.0, atol=1e-6)  # float32 storage
+        np.testing.assert_allclose(q[:, :2], 0.0, atol=0)
+    cols, _ = rrd_columns(reproduced / "reproduce.rrd")
+    for name in ("V_e", "supervisor", "cond_G_hat"):
+        np.testing.assert_allclose(cols[f"/runs/{run}/telemetry/{name}"][:, 1], ts[f"tel:{name}"], rtol=1e-12)

@@ -158,6 +158,29 @@ def test_regressor_with_reference_velocity_is_christoffel_form():
         np.testing.assert_allclose(regressor(q, qd, qr_dot, qr_dd) @ a, expected, rtol=0, atol=1e-7)
 
 
+def test_regressor_with_reference_velocity_is_mujoco_bias_by_polarisation():
+    """The same to 1e-8 from MuJoCo alone: the Christoffel C(q, v) w is the symmetric bilinear form of
+    the bias h(q, v) = C(q, v) v, so C(q, qd) qr_dot = [h(qd + qr_dot) - h(qd - qr_dot)] / 4 (qfrc_bias)."""
+    m = mujoco_model()
+    d = mujoco.MjData(m)
+    a = true_vector()
+    rng = np.random.default_rng(RNG_SEED + 3)
+
+    def bias(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        d.qpos[:], d.qvel[:] = q, v
+        mujoco.mj_forward(m, d)
+        return d.qfrc_bias.copy()
+
+    for _ in range(100):
+        q, qd = random_state(rng)
+        qr_dot = rng.uniform(-8.0, 8.0, 2)
+        qr_dd = rng.uniform(-60.0, 60.0, 2)
+        d.qpos[:], d.qvel[:], d.qacc[:] = q, 0.0, qr_dd
+        mujoco.mj_inverse(m, d)
+        expected = d.qfrc_inverse + (bias(q, qd + qr_dot) - bias(q, qd - qr_dot)) / 4.0 + eq42_friction(qd)
+        np.testing.assert_allclose(regressor(q, qd, qr_dot, qr_dd) @ a, expected, rtol=0, atol=1e-8)
+
+
 def test_regressor_coriolis_makes_mdot_minus_2c_skew():
     """x^T (M_dot - 2 C) x = 0 for the C inside the regressor (the property the Lyapunov proof uses)."""
     m = mujoco_model()

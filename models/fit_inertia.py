@@ -123,10 +123,16 @@ def fit(lambda_min: float = LAMBDA_MIN, rho_max: float = RHO_MAX, l1: float = L1
     return InertiaFit(b1=b1, b2=b2, b3=b3, j1=0.0, j2=j2, m2=m2, lc2=lc2, i2=b2 - w, i1=b1 - b2 - u)
 
 
+#: The T2 joint range of the model (+-145 deg), over which the acceptance bounds apply.
+Q2_RANGE = np.radians(np.linspace(-145.0, 145.0, 581))
+
+
 def report(result: InertiaFit) -> str:
-    """A plain-text table of the fit, its residual per entry and its smallest eigenvalue."""
+    """A plain-text table of the fit, its residual per entry (full circle and T2 range), smallest eigenvalue."""
     fit_e = entries(result.b1, result.b2, result.b3, result.j2, _Q2)
     ref_e = paper_entries(_Q2)
+    fit_r = entries(result.b1, result.b2, result.b3, result.j2, Q2_RANGE)
+    ref_r = paper_entries(Q2_RANGE)
     lines = [
         "lumped parameters (kg m^2): "
         f"b1 = {result.b1:.5f}, b2 = {result.b2:.5f}, b3 = {result.b3:.5f}, J1 = {result.j1:.5f}, J2 = {result.j2:.5f}",
@@ -134,9 +140,10 @@ def report(result: InertiaFit) -> str:
         f"link T1: I1 (about T1 axis, COM on the axis) = {result.i1:.5f} kg m^2",
         f"eq. 4.2 det M min over q2: {np.min(ref_e[0] * ref_e[2] - ref_e[1] ** 2):+.5f} (kg m^2)^2",
     ]
-    for name, f, r in zip(("M11", "M12", "M22"), fit_e, ref_e):
-        d = f - r
-        lines.append(f"{name}: max |fit - eq. 4.2| = {np.max(np.abs(d)):.5f}, rms = {np.sqrt(np.mean(d**2)):.5f} kg m^2")
+    for name, f, r, fr, rr in zip(("M11", "M12", "M22"), fit_e, ref_e, fit_r, ref_r):
+        d, dr = f - r, fr - rr
+        lines.append(f"{name}: |fit - eq. 4.2| max {np.max(np.abs(dr)):.5f}, rms {np.sqrt(np.mean(dr**2)):.5f} over the T2 range "
+                     f"(+-145 deg); max {np.max(np.abs(d)):.5f}, rms {np.sqrt(np.mean(d**2)):.5f} over the full circle, kg m^2")
     lam = min_eigenvalue(result.b1, result.b2, result.b3, result.j2, _Q2)
     lines.append(f"smallest eigenvalue of M over the T2 circle: {lam.min():.5f} kg m^2 at q2 = {np.degrees(_Q2[np.argmin(lam)]):.1f} deg")
     return "\n".join(lines)

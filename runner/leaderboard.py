@@ -348,6 +348,16 @@ def markdown(b: Board, source: str) -> str:
     if len(b.suite_versions) > 1:
         warn = (f"\n**Warning:** the index mixes suite versions {', '.join(b.suite_versions)}; results of different "
                 "versions are not comparable.\n")
+    spread: dict[str, bool] = {}
+    for (_m, _j, c, _e), cell in b.cells.items():
+        if cell.n_ok > 1 and not math.isnan(cell.std):
+            spread[c] = spread.get(c, False) or cell.std > 0.0
+    zero = sorted(c for c, varies in spread.items() if not varies)
+    if zero:
+        warn += (f"\nReplicates gave identical results on {len(zero)} case(s) ({', '.join(zero[:6])}"
+                 f"{', ...' if len(zero) > 6 else ''}): these scenarios have no randomness (no sensor noise), so "
+                 "their replicates repeat the same run bit for bit and the interval is zero wide; it says nothing "
+                 "about other noise realisations.\n")
     parts = [
         f"# Leaderboard ({source})", "",
         f"Suite version {', '.join(b.suite_versions)}.  {len(b.entries)} entries, {len(b.cases)} cases.  Cells: mean ± "

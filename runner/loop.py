@@ -1,13 +1,15 @@
 """The simulation loop: the controller in MuJoCo's control callback, zero-order hold, divergence.
 
-Per physics step MuJoCo calls ``mjcb_passive`` (the asymmetric friction remainder, see plant.py)
-and ``mjcb_control``.  The control callback writes the held torque and the disturbance at every
-call (every physics step, every RK4 stage at its own time); once per control period, on the first
-call of the period's first step (the measured state, for every integrator), it samples the joint
-state, asks the controller for a new torque and logs one row.  The Python loop steps one control
-period at a time with ``mj_step(m, d, nstep)``, splitting a period where a payload switch falls, and
-checks for divergence after each period: non-finite state, |qd| above ``max_velocity``, or any
-MuJoCo warning.  A diverged run stops there and keeps its rows; callbacks are always cleared.
+Per physics step (every RK4 stage) MuJoCo calls ``mjcb_passive``, the plant's own forces: the
+asymmetric friction remainder and the disturbance (plant.py).  ``mjcb_control`` counts its calls;
+on the first call of every control period (the measured state, for every integrator) it samples the
+joint state, checks it, asks the controller for a torque, checks that, logs one row and writes
+``d.ctrl``, which MuJoCo then holds until the next sample (zero-order hold).  The Python loop steps
+each payload segment with one ``mj_step(m, d, nstep)`` call: a payload switch at time ts takes
+effect from the first physics step at or after ts (exactly at ts when ts is a multiple of sim_dt).
+Divergence (non-finite state, |qd| above ``max_velocity``, a MuJoCo warning caught by its warning
+hook) and controller faults are found at the next sample and end the run at once by raising from
+the callback; the run keeps its rows up to there.  Callbacks and hooks are always restored.
 """
 
 from __future__ import annotations
@@ -25,8 +27,9 @@ from controllers.base import JointState, Reference
 from runner.plant import Plant
 from runner.scenario import Scenario
 
-#: Default limit on one controller update, as a multiple of the control period (and at least 0.25 s).
-UPDATE_TIMEOUT_PERIODS = 250.0
+#: Default limit on one controller update, as a multiple of the control period (and at least 0.1 s).
+UPDATE_TIMEOUT_PERIODS = 100.0
+UPDATE_TIMEOUT_MIN_S = 0.1
 
 
 @dataclass
@@ -182,7 +185,7 @@ def simulate(
     control_dt = float(scenario.control_dt)
     sim_dt = float(scenario.sim_dt)
     label = controller_label(controller, name)
-    timeout = update_timeout if update_timeout is not None else max(0.25, UPDATE_TIMEOUT_PERIODS * control_dt)
+    timeout = update_timeout if update_timeout is not None else max(UPDATE_TIMEOUT_MIN_S, UPDATE_TIMEOUT_PERIODS * control_dt)
     calls_per_step = 4 if scenario.integrator == "RK4" else 1
     calls_per_period = spc * calls_per_step
 

@@ -18,6 +18,7 @@ import argparse
 import json
 import math
 import os
+import sys
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -133,6 +134,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     summary = write_products(out, specs, outcomes, overrides, elapsed)
     print(summary)
     print(f"outputs in {out}: report.md, reproduce.rrd, figures/, runs/")
+    # A diverging run is a result (the report shows it); a failed one (a controller that raised or bad
+    # input) means the reproduction is incomplete.
+    failed = [o["run_id"] for o in outcomes if o["status"] == "failed"]
+    if failed:
+        print(f"tt3000: {len(failed)} run(s) failed: {', '.join(failed)}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -153,3 +153,9 @@ def test_bad_leaderboard_input_exits_2(board, tmp_path, capsys):
     assert "rms_eror" in capsys.readouterr().err
     assert main(["leaderboard", str(board), "--tol", "max_torque"]) == 2
     assert "METRIC=VALUE" in capsys.readouterr().err
+
+
+def test_zero_width_intervals_are_explained(board):
+    """suite-nominal has no randomness: its replicates repeat bit for bit, and the board says so."""
+    md = (board / "leaderboard.md").read_text(encoding="utf-8")
+    assert "identical results on 1 case(s) (suite-nominal)" in md and "zero wide" in md

@@ -113,6 +113,7 @@ def test_kit_time_limit_is_the_runners():
     from runner import loop, testing
 
     assert testing.UPDATE_LIMIT_PERIODS == loop.UPDATE_TIMEOUT_PERIODS
+    assert testing.MIN_UPDATE_LIMIT == loop.UPDATE_TIMEOUT_MIN_S
 
 
 def test_kit_and_registry_import_no_simulator():

@@ -39,19 +39,15 @@ def check_out_dir(path: str | Path, flag: str = "--out") -> Path:
 
 def read_toml_file(path: str | Path, what: str, allowed: Any, hint: str = "") -> dict[str, Any]:
     """A TOML file's top-level table; UsageError (exit 2) when missing, malformed or with unknown keys."""
-    import tomllib
+    from runner.scenario import ScenarioError, read_toml
 
     p = Path(path)
     if not p.is_file():
         raise UsageError(f"{what} {str(p)!r} does not exist")
     try:
-        raw = tomllib.loads(p.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise UsageError(f"{what} {str(p)!r}: not valid TOML: {exc}") from None
-    except UnicodeDecodeError as exc:
-        raise UsageError(f"{what} {str(p)!r}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
-    except OSError as exc:
-        raise UsageError(f"{what} {str(p)!r}: cannot be read: {exc.strerror or exc}") from None
+        raw = read_toml(p, f"{what} {str(p)!r}")
+    except ScenarioError as exc:
+        raise UsageError(str(exc)) from None
     unknown = sorted(set(raw) - set(allowed))
     if unknown:
         raise UsageError(f"{what} {str(p)!r}: unknown key {', '.join(map(repr, unknown))}; "

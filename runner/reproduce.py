@@ -260,11 +260,7 @@ def write_figures(folder: Path, specs: list[RunSpec], results: Mapping[str, dict
             ax2.set_xlabel("time (s)")
             _shade_payload(ax1, t, res.payload_mass)
             _shade_payload(ax2, t, res.payload_mass)
-            fig.tight_layout()
-            name = f"fig{fig_no.replace('.', '_')}_{key}_{joint.lower()}.png"
-            fig.savefig(folder / name, dpi=110)
-            plt.close(fig)
-            written.append(name)
+            written.append(_save(plt, fig, folder, f"fig{fig_no.replace('.', '_')}_{key}_{joint.lower()}.png"))
         fig, ax = plt.subplots(figsize=(7, 3.5))
         ax.plot(t, res.tau[:, 0], lw=1.0, label="T1")
         ax.plot(t, res.tau[:, 1], lw=1.0, label="T2")
@@ -273,11 +269,7 @@ def write_figures(folder: Path, specs: list[RunSpec], results: Mapping[str, dict
         ax.set_ylabel("torque (N m)")
         ax.legend(loc="upper right")
         _shade_payload(ax, t, res.payload_mass)
-        fig.tight_layout()
-        name = f"fig{figs[2].replace('.', '_')}_{key}_torque.png"
-        fig.savefig(folder / name, dpi=110)
-        plt.close(fig)
-        written.append(name)
+        written.append(_save(plt, fig, folder, f"fig{figs[2].replace('.', '_')}_{key}_torque.png"))
     # summary: last-period RMS error per controller and variant
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
     keys = [e.key for e in ENTRIES]
@@ -296,11 +288,15 @@ def write_figures(folder: Path, specs: list[RunSpec], results: Mapping[str, dict
         ax.set_title(f"{('T1', 'T2')[j]}: steady-state (last-period) RMS error")
         ax.set_ylabel("deg")
     axes[0].legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(folder / "summary_steady_state_error.png", dpi=110)
-    plt.close(fig)
-    written.append("summary_steady_state_error.png")
+    written.append(_save(plt, fig, folder, "summary_steady_state_error.png"))
     return f"figures/: {', '.join(written)}"
+
+
+def _save(plt: Any, fig: Any, folder: Path, name: str) -> str:
+    fig.tight_layout()
+    fig.savefig(folder / name, dpi=110)
+    plt.close(fig)
+    return name
 
 
 def _shade_payload(ax: Any, t: np.ndarray, mass: np.ndarray) -> None:

@@ -385,6 +385,18 @@ def parse_overrides(items: list[str] | None) -> dict[str, Any]:
     return parse_assignments(items, "--set", "duration=2.0")
 
 
+def read_toml(path: Path, what: str) -> dict[str, Any]:
+    """A TOML file's table; ScenarioError starting with ``what`` if it is unreadable, not UTF-8 or not TOML."""
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{what}: not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{what}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
+    except OSError as exc:
+        raise ScenarioError(f"{what}: cannot be read: {exc.strerror or exc}") from None
+
+
 def load_scenario(name_or_path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
     """A built-in scenario by name or a TOML file by path, with dotted-key overrides applied."""
     text_path = Path(name_or_path)
@@ -400,14 +412,7 @@ def load_scenario(name_or_path: str | Path, overrides: dict[str, Any] | None = N
         raise ScenarioError(
             f"scenario {str(name_or_path)!r} is neither a built-in ({', '.join(builtin_names())}) nor a .toml file"
         )
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"scenario {source!r}: not valid TOML: {exc}") from None
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(f"scenario {source!r}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
-    except OSError as exc:
-        raise ScenarioError(f"scenario {source!r}: cannot be read: {exc.strerror or exc}") from None
+    raw = read_toml(path, f"scenario {source!r}")
     if overrides:
         for dotted in overrides:
             section, _, key = dotted.rpartition(".")

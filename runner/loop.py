@@ -27,9 +27,11 @@ from controllers.base import JointState, Reference
 from runner.plant import Plant
 from runner.scenario import Scenario
 
-#: Default limit on one controller update, as a multiple of the control period (and at least 0.1 s).
-UPDATE_TIMEOUT_PERIODS = 100.0
-UPDATE_TIMEOUT_MIN_S = 0.1
+#: Default limit on one controller update, as a multiple of the control period (and at least 1 s).
+#: Generous on purpose: a wall-clock limit that a loaded machine can trip would make results depend
+#: on the machine (a 0.1 s limit failed runs of a 2-worker tune here); it is for plug-ins that hang.
+UPDATE_TIMEOUT_PERIODS = 1000.0
+UPDATE_TIMEOUT_MIN_S = 1.0
 
 
 @dataclass

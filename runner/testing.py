@@ -75,8 +75,8 @@ Q_RANGE_DEG = ((-150.0, 150.0), (-145.0, 145.0))  # deg
 QD_MAX = 2.0 * math.pi  # rad/s
 PAYLOAD_RATING = 2.0  # kg
 #: The runner's limit on one update: this many control periods, and at least MIN_UPDATE_LIMIT s.
-UPDATE_LIMIT_PERIODS = 100.0
-MIN_UPDATE_LIMIT = 0.1
+UPDATE_LIMIT_PERIODS = 1000.0
+MIN_UPDATE_LIMIT = 1.0
 
 _TRAJECTORY_STEPS = 300
 _SEED = 20_240_607

@@ -214,7 +214,7 @@ class MutatesArm(Good):
 class SlowOnce(Good):
     def update(self, t, dt, state, ref):
         if abs(t - 0.01) < 1e-12:
-            time.sleep(0.3)
+            time.sleep(1.2)
         return super().update(t, dt, state, ref)
 
 
@@ -554,7 +554,7 @@ FAULTS = textwrap.dedent("""\
         name = "fault_slow"
         def update(self, t, dt, state, ref):
             if abs(t - 0.01) < 1e-9:
-                time.sleep(0.3)
+                time.sleep(1.2)
             return np.zeros(self.n)
 
     class ResetRaises(_Base):

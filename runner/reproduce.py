@@ -1,8 +1,8 @@
 """``tt3000 reproduce``: the study's experiment redone, with recordings, figures and a verdict.
 
 Runs IAFC, Slotine-Li and the baselines on ``paper`` and on variants that separate the causes (no
-payload change, no disturbance, neither); IAFC also with ``prior = "none"`` and with the study's
-printed gains (``gains = "paper"``).  Writes, in DIR:
+payload change, no disturbance, neither, and the disturbance at an incommensurate frequency); IAFC
+also with ``prior = "none"`` and with the study's printed gains (``gains = "paper"``).  Writes, in DIR:
 
 * ``runs/<run id>/``: every run's outputs, as ``tt3000 run`` writes them;
 * ``reproduce.rrd``: all runs in one recording, one entity tree per run (``runs/<run id>/...``),
@@ -34,6 +34,9 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "no-payload": ("no payload change (disturbance kept)", {"payload.schedule": [[0.0, 0.0]]}),
     "no-disturbance": ("no disturbance (payload changes kept)", {"disturbance.amplitude": [0.0, 0.0]}),
     "neither": ("neither payload change nor disturbance", {"payload.schedule": [[0.0, 0.0]], "disturbance.amplitude": [0.0, 0.0]}),
+    "off-frequency": ("the disturbance at sqrt(2) Hz instead of the reference's 1 Hz (payload changes kept): no longer in "
+                      "phase with the desired velocity, so no friction model can absorb it",
+                      {"disturbance.frequency_hz": 2.0**0.5}),
 }
 
 
@@ -491,7 +494,7 @@ def findings(results: Mapping[str, dict[str, Any]]) -> list[str]:
     """What separates the causes: the variants side by side, and what the numbers say, computed."""
     lines = ["## What the runs show", "",
              "RMS error after the first second (deg, T1 / T2) in each variant: the payload and the disturbance "
-             "switched on and off separately.", "",
+             "switched on and off separately, and the disturbance moved off the reference's frequency.", "",
              "| run | " + " | ".join(VARIANTS) + " |", "|---|" + "---|" * len(VARIANTS)]
     for e in ENTRIES:
         cells = []
@@ -534,8 +537,15 @@ def findings(results: Mapping[str, dict[str, Any]]) -> list[str]:
         bullets.append(f"- On the periodic orbit the disturbance 100 sin(2 pi t) is in phase with the desired velocity "
                        f"(qd_m = A 2 pi sin 2 pi t): it looks like negative viscous friction, and Slotine-Li's viscous estimates "
                        f"absorb it (f_v+ ends at {fv[0]:.1f} and {fv[1]:.1f} N m s/rad for T1 and T2, identified +10.95 and "
-                       "+8.59). A disturbance at another frequency cannot be absorbed this way (suite member "
-                       "suite-disturbance-incommensurate).")
+                       "+8.59). A disturbance at another frequency cannot be absorbed this way (variant off-frequency, "
+                       "suite member suite-disturbance-incommensurate).")
+    off_i, off_s = _after(results, "iafc", "off-frequency"), _after(results, "slotine_li", "off-frequency")
+    if None not in off_i + off_s:
+        who = ("IAFC" if all(a < b for a, b in zip(off_i, off_s)) else
+               "Slotine-Li" if all(a > b for a, b in zip(off_i, off_s)) else "neither controller consistently")
+        bullets.append(f"- With the disturbance off the reference's frequency (sqrt(2) Hz) it cannot be absorbed as friction: "
+                       f"IAFC {_fmt(off_i[0])} / {_fmt(off_i[1])} deg, Slotine-Li {_fmt(off_s[0])} / {_fmt(off_s[1])} deg "
+                       f"after the transient; {who} tracks better there.")
     bullets.append(torque_budget())
     return lines + bullets + [""]
 

@@ -201,11 +201,6 @@ class Plant:
         self._qfrc_passive = d.qfrc_passive
         self._qfrc_applied = d.qfrc_applied
 
-    def disturbance(self, t: float) -> tuple[float, float]:
-        """tau_d(t) = amplitude sin(2 pi f t + phase), N m per joint."""
-        s = math.sin(self._dist_w * t + self._dist_phase)
-        return self._dist_amp[0] * s, self._dist_amp[1] * s
-
     def arm_info(self) -> ArmInfo:
         """What a designer knows: joints, rates, limits, ranges and the nominal (eq. 4.2) model."""
         m, sc = self.model, self.scenario

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 
 import mujoco
 import numpy as np

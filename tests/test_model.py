@@ -186,7 +186,7 @@ def test_payload_switch_takes_effect_on_the_next_step():
     m, d = plant.model, plant.data
     M0 = full_m(m, d, [0.4, 0.9])  # unloaded, at rest
     l1, l2 = plant.arm_info().nominal.link_lengths
-    mass, r, c, s_ = 2.0, plant.payload_radius, math.cos(0.9), math.sin(0.9)
+    mass, r, c = 2.0, plant.payload_radius, math.cos(0.9)
     ip = 0.4 * mass * r * r
     dM = np.array([[ip + mass * (l1 * l1 + l2 * l2 + 2 * l1 * l2 * c), ip + mass * (l2 * l2 + l1 * l2 * c)],
                    [ip + mass * (l2 * l2 + l1 * l2 * c), ip + mass * l2 * l2]])

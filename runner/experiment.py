@@ -7,16 +7,15 @@ leaves nothing written.  Used by ``tt3000 run``, ``reproduce`` and ``sweep``.
 
 from __future__ import annotations
 
-import math
 import platform
 from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 
 from controllers.base import ConfigError
+from runner.jsontools import jsonable
 from runner.loop import SimResult, failed_before_start, simulate
 from runner.metrics import compute_metrics
 from runner.plant import Plant
@@ -54,32 +53,17 @@ class Prepared:
     def config(self) -> dict[str, Any]:
         resolved = getattr(self.controller, "p", None)
         return {
-            "scenario": _jsonable(self.scenario.data),
+            "scenario": jsonable(self.scenario.data),
             "scenario_source": self.scenario.source,
             "controller": {
                 "spec": self.spec,
                 "class": f"{type(self.controller).__module__}.{type(self.controller).__qualname__}",
                 "origin": self.origin,
-                "params": _jsonable(self.params),
-                "resolved_params": _jsonable(resolved) if isinstance(resolved, dict) else None,
+                "params": jsonable(self.params),
+                "resolved_params": jsonable(resolved) if isinstance(resolved, dict) else None,
             },
             "versions": versions(),
         }
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        v = float(x)
-        return v if math.isfinite(v) else str(v)
-    if isinstance(x, np.integer):
-        return int(x)
-    return x
 
 
 def prepare(spec: str, params: dict[str, Any], scenario: Scenario) -> Prepared:

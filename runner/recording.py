@@ -54,22 +54,11 @@ def write_json(path: Path, obj: Any) -> None:
 def timeseries_columns(result: SimResult) -> tuple[list[str], np.ndarray]:
     """Header and (N, k) table of the run's time series, as written to timeseries.csv."""
     cols: list[tuple[str, np.ndarray]] = [("t", result.t)]
-    for i, j in enumerate(JOINTS):
-        cols.append((f"q_{j}", result.q[:, i]))
-    for i, j in enumerate(JOINTS):
-        cols.append((f"qd_{j}", result.qd[:, i]))
-    for i, j in enumerate(JOINTS):
-        cols.append((f"qref_{j}", result.qref[:, i]))
-    for i, j in enumerate(JOINTS):
-        cols.append((f"qdref_{j}", result.qdref[:, i]))
-    for i, j in enumerate(JOINTS):
-        cols.append((f"qddref_{j}", result.qddref[:, i]))
-    for i, j in enumerate(JOINTS):
-        cols.append((f"tau_{j}", result.tau[:, i]))
-    for i, j in enumerate(JOINTS):
-        cols.append((f"tau_applied_{j}", result.tau_applied[:, i]))
-    for i, j in enumerate(JOINTS):
-        cols.append((f"tau_d_{j}", result.tau_d[:, i]))
+    per_joint = (("q", result.q), ("qd", result.qd), ("qref", result.qref), ("qdref", result.qdref),
+                 ("qddref", result.qddref), ("tau", result.tau), ("tau_applied", result.tau_applied),
+                 ("tau_d", result.tau_d))
+    for prefix, arr in per_joint:
+        cols += [(f"{prefix}_{j}", arr[:, i]) for i, j in enumerate(JOINTS)]
     cols.append(("payload_mass", result.payload_mass))
     for name, arr in telemetry_scalars(result.telemetry).items():
         cols.append((f"tel:{name}", arr))

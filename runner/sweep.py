@@ -84,6 +84,7 @@ from pathlib import Path
 from typing import Any
 
 from runner.cli import UsageError, check_out_dir, read_toml_file
+from runner.jsontools import jsonable
 
 SEED_RULES = ("derived", "literal")
 BACKENDS = ("local", "dask")
@@ -101,22 +102,6 @@ _CONTROLLER_KEYS = ("spec", "label", "params", "params_file", "param_grid")
 
 # ---------------------------------------------------------------------------------------------
 # Canonical JSON and hashing
-
-
-def jsonable(x: Any) -> Any:
-    """Plain JSON types; non-finite floats become the strings "inf", "-inf", "nan"."""
-    if isinstance(x, dict):
-        return {str(k): jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [jsonable(v) for v in x]
-    if isinstance(x, bool) or x is None or isinstance(x, (int, str)):
-        return x
-    if isinstance(x, float):
-        return x if math.isfinite(x) else ("nan" if math.isnan(x) else ("inf" if x > 0 else "-inf"))
-    try:  # numpy scalars
-        return jsonable(x.item())
-    except AttributeError:
-        return str(x)
 
 
 def canonical(x: Any) -> str:

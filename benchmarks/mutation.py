@@ -1,0 +1,176 @@
+"""Mutation testing of controllers/ and runner/results/metrics.py with mutmut 3 (CONTRIBUTING.md).
+
+    python benchmarks/mutation.py run [--max-children 2] [MUTANT ...]   # mutmut run on the staged copy
+    python benchmarks/mutation.py results | show NAME | browse | ...    # any other mutmut command
+    python benchmarks/mutation.py score [--json FILE]                   # killed / total per module
+
+Why a wrapper: mutmut names a mutant after its file's path (``controllers/iafc.py`` gives
+``controllers.iafc.x_...``), switches a mutant on only inside the module of that name, and makes the
+tests import its mutated copy by putting ``mutants/`` first on sys.path.  This checkout's folders become
+``tt3000.controllers``, ``tt3000.runner`` and ``tt3000.models`` only through setuptools' package-dir
+mapping (pyproject.toml), which no sys.path entry can express: run in the checkout, mutmut would mutate
+``controllers.iafc`` while the tests import the untouched ``tt3000.controllers.iafc`` through the
+editable install, and every mutant would "survive".  So this script stages the installed layout in
+``build/mutation/`` (``tt3000/`` with ``controllers/``, ``runner/``, ``models/`` inside it, ``tests/``,
+``pyproject.toml``) and runs mutmut there, where paths and module names agree; mutmut's own copy in
+``build/mutation/mutants/`` then shadows the editable install (a finder appended to sys.meta_path,
+after the path finder).  Files are copied with their modification times and only when changed, so
+mutmut's incremental re-runs work (unchanged functions keep their results; edited tests re-test the
+mutants they cover).
+
+What is mutated, which tests run and the pytest options: ``[tool.mutmut]`` in pyproject.toml.
+``score`` reads mutmut's results and prints, per module, killed / total (a timeout counts as killed: the
+mutant was detected) and every survivor, marked with its reason when ``benchmarks/mutation_equivalent.toml``
+lists it as equivalent.  Run on a shared machine as ``nice -n 19 python benchmarks/mutation.py run
+--max-children 2``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import filecmp
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+STAGE = ROOT / "build" / "mutation"
+EQUIVALENT = ROOT / "benchmarks" / "mutation_equivalent.toml"
+#: checkout path -> staged path (the installed package's layout, pyproject.toml's package-dir)
+LAYOUT = {
+    "tt3000": "tt3000",
+    "controllers": "tt3000/controllers",
+    "runner": "tt3000/runner",
+    "models": "tt3000/models",
+    "tests": "tests",
+    "pyproject.toml": "pyproject.toml",
+}
+SKIP = {"__pycache__", ".pytest_cache"}
+
+
+def _sync_file(src: Path, dst: Path) -> None:
+    if dst.is_file() and filecmp.cmp(src, dst, shallow=False):
+        if os.path.getmtime(dst) != os.path.getmtime(src):
+            shutil.copystat(src, dst)
+        return
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy2(src, dst)  # keeps the mtime: mutmut compares it with its mutated copy's
+
+
+def _sync_tree(src: Path, dst: Path, keep: set[Path]) -> None:
+    """Mirror src into dst (changed files only); the files written or kept are added to keep."""
+    if src.is_file():
+        _sync_file(src, dst)
+        keep.add(dst)
+        return
+    for path in sorted(src.rglob("*")):
+        rel = path.relative_to(src)
+        if any(part in SKIP or part.endswith(".egg-info") for part in rel.parts) or not path.is_file():
+            continue
+        _sync_file(path, dst / rel)
+        keep.add(dst / rel)
+
+
+def stage() -> Path:
+    """Build or refresh build/mutation/ (see the module docstring); returns its path."""
+    keep: set[Path] = set()
+    # tt3000/ first: the subpackages are staged inside it
+    for src, dst in LAYOUT.items():
+        _sync_tree(ROOT / src, STAGE / dst, keep)
+    # files deleted from the checkout leave the stage too (mutmut's own mutants/ is its business)
+    for path in sorted(STAGE.rglob("*"), reverse=True):
+        rel = path.relative_to(STAGE)
+        if rel.parts[0] == "mutants" or any(part in SKIP for part in rel.parts):
+            continue
+        if path.is_file() and path not in keep:
+            path.unlink()
+        elif path.is_dir() and not any(path.iterdir()):
+            path.rmdir()
+    return STAGE
+
+
+def _config() -> dict:
+    return tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["mutmut"]
+
+
+def _equivalent() -> dict[str, str]:
+    if not EQUIVALENT.is_file():
+        return {}
+    return {k: str(v) for k, v in tomllib.loads(EQUIVALENT.read_text()).get("equivalent", {}).items()}
+
+
+# exit codes of mutmut 3's workers (mutmut.stats.status_by_exit_code)
+_KILLED = {1, 3}
+_TIMEOUT = {36, -24, 24, 152, 255}
+
+
+def score(json_path: str | None) -> int:
+    """Print killed / total per mutated module and the survivors; 1 if no results are there."""
+    import fnmatch
+
+    patterns = _config().get("only_mutate", ["*"])
+    equivalent = _equivalent()
+    rows, survivors = [], []
+    for meta in sorted((STAGE / "mutants").rglob("*.py.meta")):
+        rel = meta.relative_to(STAGE / "mutants").as_posix()[: -len(".meta")]
+        if not any(fnmatch.fnmatch(rel, p) for p in patterns):
+            continue
+        codes = json.loads(meta.read_text())["exit_code_by_key"]
+        if not codes:
+            continue
+        killed = sum(1 for c in codes.values() if c in _KILLED)
+        timeout = sum(1 for c in codes.values() if c in _TIMEOUT)
+        surv = sorted(k for k, c in codes.items() if c == 0)
+        other = len(codes) - killed - timeout - len(surv)
+        eq = sum(1 for k in surv if k in equivalent)
+        rows.append({"module": rel, "total": len(codes), "killed": killed, "timeout": timeout,
+                     "survived": len(surv), "equivalent": eq, "other": other,
+                     "score": (killed + timeout) / len(codes)})
+        survivors += surv
+    if not rows:
+        print("no results: run `python benchmarks/mutation.py run` first", file=sys.stderr)
+        return 1
+    tot = {k: sum(r[k] for r in rows) for k in ("total", "killed", "timeout", "survived", "equivalent", "other")}
+    tot.update(module="all", score=(tot["killed"] + tot["timeout"]) / tot["total"])
+    print(f"{'module':44s} {'total':>6s} {'killed':>7s} {'timeout':>8s} {'survived':>9s} {'(equiv.)':>9s} "
+          f"{'other':>6s} {'score':>7s}")
+    for r in [*rows, tot]:
+        print(f"{r['module']:44s} {r['total']:6d} {r['killed']:7d} {r['timeout']:8d} {r['survived']:9d} "
+              f"{r['equivalent']:9d} {r['other']:6d} {100 * r['score']:6.1f}%")
+    print("\nsurvivors (score = (killed + timeout) / total; 'other': no tests, suspicious or not checked):")
+    for k in survivors:
+        print(f"  {k}" + (f"  [equivalent: {equivalent[k]}]" if k in equivalent else "  [NOT EXPLAINED]"))
+    stale = sorted(set(equivalent) - set(survivors))
+    if stale:
+        print("\nlisted as equivalent but not a survivor (killed now, or renumbered: check the list):")
+        for k in stale:
+            print(f"  {k}")
+    if json_path:
+        Path(json_path).write_text(json.dumps({"modules": rows, "all": tot, "survivors": survivors}, indent=1) + "\n")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["score"]:
+        ap = argparse.ArgumentParser(prog="mutation.py score")
+        ap.add_argument("--json", help="also write the table to this file")
+        return score(ap.parse_args(argv[1:]).json)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(__doc__)
+        return 0
+    mutmut = shutil.which("mutmut", path=str(Path(sys.executable).parent)) or shutil.which("mutmut")
+    if mutmut is None:
+        print("mutmut is not installed: pip install mutmut (3.x)", file=sys.stderr)
+        return 2
+    stage()
+    env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "disable"), RERUN_ANALYTICS="0")
+    return subprocess.run([mutmut, *argv], cwd=STAGE, env=env).returncode
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Tests added for the mutation run (docs/mutation.md)."""

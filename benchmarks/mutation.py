@@ -19,8 +19,8 @@ mutmut's incremental re-runs work (unchanged functions keep their results; edite
 mutants they cover).
 
 What is mutated, which tests run and the pytest options: ``[tool.mutmut]`` in pyproject.toml.
-``score`` reads mutmut's results and prints, per module, killed / total (a timeout counts as killed: the
-mutant was detected) and every survivor, marked with its reason when ``benchmarks/mutation_equivalent.toml``
+``score`` reads mutmut's results and prints, per module, killed / total (and apart, with the timeouts:
+a mutant that made the tests 4x slower was detected too) and every survivor, marked with its reason when ``benchmarks/mutation_equivalent.toml``
 lists it as equivalent.  Run on a shared machine as ``nice -n 19 python benchmarks/mutation.py run
 --max-children 2``.
 """
@@ -129,19 +129,21 @@ def score(json_path: str | None) -> int:
         eq = sum(1 for k in surv if k in equivalent)
         rows.append({"module": rel, "total": len(codes), "killed": killed, "timeout": timeout,
                      "survived": len(surv), "equivalent": eq, "other": other,
-                     "score": (killed + timeout) / len(codes)})
+                     "score": killed / len(codes), "detected": (killed + timeout) / len(codes)})
         survivors += surv
     if not rows:
         print("no results: run `python benchmarks/mutation.py run` first", file=sys.stderr)
         return 1
     tot = {k: sum(r[k] for r in rows) for k in ("total", "killed", "timeout", "survived", "equivalent", "other")}
-    tot.update(module="all", score=(tot["killed"] + tot["timeout"]) / tot["total"])
-    print(f"{'module':44s} {'total':>6s} {'killed':>7s} {'timeout':>8s} {'survived':>9s} {'(equiv.)':>9s} "
-          f"{'other':>6s} {'score':>7s}")
+    tot.update(module="all", score=tot["killed"] / tot["total"],
+               detected=(tot["killed"] + tot["timeout"]) / tot["total"])
+    print(f"{'module':40s} {'total':>6s} {'killed':>7s} {'timeout':>8s} {'survived':>9s} {'(equiv.)':>9s} "
+          f"{'other':>6s} {'score':>7s} {'+timeout':>9s}")
     for r in [*rows, tot]:
-        print(f"{r['module']:44s} {r['total']:6d} {r['killed']:7d} {r['timeout']:8d} {r['survived']:9d} "
-              f"{r['equivalent']:9d} {r['other']:6d} {100 * r['score']:6.1f}%")
-    print("\nsurvivors (score = (killed + timeout) / total; 'other': no tests, suspicious or not checked):")
+        print(f"{r['module']:40s} {r['total']:6d} {r['killed']:7d} {r['timeout']:8d} {r['survived']:9d} "
+              f"{r['equivalent']:9d} {r['other']:6d} {100 * r['score']:6.1f}% {100 * r['detected']:8.1f}%")
+    print("\nscore = killed / total; +timeout = (killed + timeout) / total; 'other': no tests, suspicious, not checked")
+    print("\nsurvivors:")
     for k in survivors:
         print(f"  {k}" + (f"  [equivalent: {equivalent[k]}]" if k in equivalent else "  [NOT EXPLAINED]"))
     stale = sorted(set(equivalent) - set(survivors))

@@ -43,6 +43,7 @@ def test_pd_default_gains_and_friction_feedforward(arm):
     e, ed = REF.q_m - ST.q, REF.qd_m - ST.qd
     c = PD()
     c.configure(arm)
+    assert c.arm is arm
     np.testing.assert_allclose(c.update(0.0, 0.001, ST, REF), 1500.0 * e + 20.0 * ed, rtol=1e-14)
     c = PD(kp=200.0, kd=[4.0, 6.0], friction_ff=True)
     c.configure(arm)
@@ -55,6 +56,7 @@ def test_pd_default_gains_and_friction_feedforward(arm):
 def test_computed_torque_friction_modes(arm, mode):
     c = ComputedTorque(kp=[400.0, 300.0], kv=[30.0, 20.0], friction=mode)
     c.configure(arm)
+    assert c.arm is arm
     e, ed = REF.q_m - ST.q, REF.qd_m - ST.qd
     v = REF.qdd_m + np.array([30.0, 20.0]) * ed + np.array([400.0, 300.0]) * e
     M, h = eq42(ST.q, ST.qd)

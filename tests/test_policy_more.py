@@ -218,3 +218,31 @@ def test_linear_policy_configure_needs_two_joints():
     arm2 = ArmInfo(("a", "b"), 0.001, np.full(2, np.inf), np.zeros((2, 2)), np.ones(2), nom, 1.0)
     pol.configure(arm2)
     assert pol.arm is arm2
+
+
+def test_weights_files_name_the_file_in_every_message(tmp_path):
+    where = f"parameter 'weights': {str(tmp_path / 'w.npz')!r}"
+    np.savez(tmp_path / "w.npz", W=np.ones((2, 10)), b=np.zeros(3))
+    with pytest.raises(ConfigError) as e:
+        read_weights(tmp_path / "w.npz")
+    assert message(e) == f"{where}: b must be 2 finite numbers (N m), got array([0., 0., 0.])"
+    where = f"parameter 'weights': {str(tmp_path / 'w.toml')!r}"
+    _toml(tmp_path / "w.toml", "[params]\nW = [1.0, 2.0]\nb = [0.0, 0.0]\n")
+    with pytest.raises(ConfigError) as e:
+        read_weights(tmp_path / "w.toml")
+    assert message(e) == f"{where}: W must be 2 x 10 numbers (2 rows of 10, or 20 row by row), got (2,)"
+    flat = ", ".join(["1.0"] * 20)
+    _toml(tmp_path / "w.toml", f"[params]\nW = [{flat}]\nb = [0.0]\n")
+    with pytest.raises(ConfigError) as e:
+        read_weights(tmp_path / "w.toml")
+    assert message(e) == f"{where}: b must be 2 finite numbers (N m), got [0.0]"
+
+
+def test_weights_files_never_unpickle(tmp_path):
+    """allow_pickle=False: an .npz whose W is an object array (pickled) is refused, not loaded."""
+    W = np.empty((2, 10), dtype=object)
+    W[...] = 1.0
+    np.savez(tmp_path / "w.npz", W=W, b=np.zeros(2))
+    with pytest.raises(ConfigError) as e:
+        read_weights(tmp_path / "w.npz")
+    assert message(e).startswith(f"parameter 'weights': {str(tmp_path / 'w.npz')!r} cannot be read: ValueError: ")

@@ -174,3 +174,29 @@ def test_configure_messages():
     with pytest.raises(ConfigError) as e:  # the initial estimate above the upper side alone
         configured(a_high=list(A_NOM - 0.01))
     assert message(e).endswith(f"outside the bounds for {', '.join(PARAM_NAMES)}; widen the bounds or change 'a0'")
+
+
+def test_regressor_at_rest_has_no_friction_columns():
+    """At qd_i = 0 eq. 4.2's friction is undefined and the law gives 0 (FrictionLaw.torque): every friction
+    column of that joint is zero, whichever direction."""
+    for qd in ([0.0, 0.5], [0.0, -0.5], [0.7, 0.0], [-0.7, 0.0], [0.0, 0.0]):
+        qd = np.array(qd)
+        Y = regressor(np.array([0.1, 0.4]), qd, np.array([0.3, -0.2]), np.array([1.0, 2.0]))
+        np.testing.assert_allclose(Y[:, 4:] @ A_NOM[4:], FR.torque(qd), rtol=1e-14, atol=0)
+        for j in range(2):
+            if qd[j] == 0.0:
+                assert np.all(Y[j, 4 + 4 * j: 8 + 4 * j] == 0.0)
+
+
+def test_five_inertia_gains_are_refused_and_the_arm_is_kept():
+    with pytest.raises(ConfigError) as e:
+        SlotineLi(gamma_inertia=[1.0, 2.0, 3.0, 4.0, 5.0])
+    assert message(e) == "parameter 'gamma_inertia': expected one number or four (b1..b4), got 5"
+    c = configured()
+    assert c.arm is ARM
+
+
+def test_without_projection_the_bounds_are_infinite():
+    c = configured(projection="none")
+    assert np.all(c.a_low == -np.inf) and np.all(c.a_high == np.inf)
+    assert c.a_low.dtype == np.float64 and c.a_high.dtype == np.float64

@@ -264,7 +264,7 @@ def test_declared_params_adds_gains_only_with_presets():
     d = Demo.declared_params()
     assert sorted(d) == ["gains", "k", "mode"]
     assert d["gains"].kind == "str" and d["gains"].choices == ("default", "fast", "slow")
-    assert d["gains"].default == "default"
+    assert d["gains"].default == "default" and d["gains"].doc == "named gain preset"
     assert sorted(Plain.declared_params()) == ["k"]
     assert Plain.declared_params() is not Plain.params  # a copy
 

@@ -172,3 +172,36 @@ def test_shared_basis_maps_and_messages():
     assert only_single.n_inputs == 5
     assert [v.tolist() for v in only_single.evaluate(np.zeros(5))] == [[1.0], [1.0]]
     assert SharedBasis([], []).n_inputs == 0
+
+
+def test_integer_inputs_are_evaluated_as_floats():
+    g = FuzzyGrid([0.0, 0.0], [2.0, 2.0], [3, 3])
+    want = g.basis_full([1.0, 2.0])
+    np.testing.assert_allclose(g.basis([1, 2]), want, rtol=1e-12)
+    np.testing.assert_allclose(g.basis(np.array([1, 2])), want, rtol=1e-12)
+    nus = g.memberships(np.array([1, 2]))
+    np.testing.assert_allclose(np.multiply.outer(nus[0], nus[1]).ravel(), want, rtol=1e-12)
+    np.testing.assert_allclose(g.basis_batch(np.array([[1, 2]])), [want], rtol=1e-12)
+    v = g.value(np.arange(9), [1, 2])
+    assert type(v) is float and v == pytest.approx(float(np.arange(9) @ want))
+
+
+def test_extreme_inputs_in_every_form():
+    """Beyond the clip every form gives the edge rule (without the clip, (1e300 - c)^2 overflows to nan)."""
+    g = FuzzyGrid([-1.0, -1.0], [1.0, 1.0], [5, 3])
+    for x in ([1e300, -1e300], [-1e300, 1e300]):
+        want = g.basis(x)
+        np.testing.assert_allclose(g.basis_full(x), want, atol=1e-15)
+        np.testing.assert_allclose(g.basis_batch(np.array([x]))[0], want, atol=1e-15)
+        assert want.max() == pytest.approx(1.0)
+
+
+def test_batch_of_narrow_sets_far_apart_stays_finite():
+    """Each point is shifted by its own nearest set: a batch mixing a point on a centre and one far away
+    (narrow sets: the far one's memberships are all below exp(-700) of the near one's) stays finite."""
+    g = FuzzyGrid([-1.0], [1.0], [41], width=0.01)
+    xs = np.array([[0.0], [1.0 + 10.0 * 0.05], [-0.0125]])
+    batch = g.basis_batch(xs)
+    assert np.all(np.isfinite(batch))
+    for x, row in zip(xs, batch):
+        np.testing.assert_allclose(row, g.basis(x), atol=1e-12)

@@ -246,3 +246,44 @@ def test_weights_files_never_unpickle(tmp_path):
     with pytest.raises(ConfigError) as e:
         read_weights(tmp_path / "w.npz")
     assert message(e).startswith(f"parameter 'weights': {str(tmp_path / 'w.npz')!r} cannot be read: ValueError: ")
+
+
+def test_policy_controller_of_callables_without_a_qualname_or_a_module():
+    class Gain:
+        def __call__(self, obs):
+            return 2.0 * obs[:2]
+
+    cls = policy_controller(Gain(), "gain_law")
+    assert cls.__doc__ == "The policy gain_law run as a controller."  # no __qualname__: the name
+    assert cls.__module__ == __name__  # the instance's class's module
+    np.testing.assert_array_equal(cls().update(0.0, 0.001, ST, REF), [2.0, 4.0])
+
+    class Opaque:
+        def __getattribute__(self, name):
+            if name in ("__module__", "__qualname__"):
+                raise AttributeError(name)
+            return object.__getattribute__(self, name)
+
+        def __call__(self, obs):
+            return obs[:2]
+
+    cls = policy_controller(Opaque(), "opaque")
+    assert cls.__module__ == "tt3000.controllers.policy"  # type()'s default, not the callable's
+    assert cls.description == "policy opaque"
+
+
+def test_a_float64_output_is_passed_through_without_a_copy():
+    """update runs at every control period: an output that is float64 already is returned as it is."""
+    out = np.array([1.0, 2.0])
+    assert policy_controller(lambda obs: out, "same")().update(0.0, 0.001, ST, REF) is out
+
+
+def test_integer_weight_files_give_float_weights(tmp_path):
+    np.savez(tmp_path / "w.npz", W=np.ones((2, 10), dtype=np.int64), b=np.array([1, 2]))
+    W, b = read_weights(tmp_path / "w.npz")
+    assert W.dtype == np.float64 and b.dtype == np.float64
+    np.testing.assert_array_equal(b, [1.0, 2.0])
+    np.savez(tmp_path / "x.npz", b=np.zeros(2), c=np.zeros(2))
+    with pytest.raises(ConfigError) as e:
+        read_weights(tmp_path / "x.npz")
+    assert message(e) == f"parameter 'weights': {str(tmp_path / 'x.npz')!r} has no array W (it has b, c)"

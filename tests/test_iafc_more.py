@@ -356,3 +356,42 @@ def test_tracked_norms_and_G_hat_over_a_drive():
         S = 0.5 * (want_g + want_g.transpose(1, 0, 2))
         if np.linalg.eigvalsh(np.moveaxis(S, -1, 0))[:, 0].min() > c.g_floor:
             np.testing.assert_allclose(c.phi_g, want_g, rtol=1e-12, atol=1e-12)
+
+
+def test_designer_model_defaults_to_no_payload():
+    dm = configured().model
+    nom = arm_info().nominal
+    want = nom.mass_matrix(np.array([0.0, 0.7])) + np.diag([dm.J1, dm.J2])
+    np.testing.assert_allclose(dm.mass_matrix(0.7), want, rtol=1e-14)
+    np.testing.assert_allclose(dm.G(np.array([0.7]))[0], np.linalg.inv(want), rtol=1e-12)
+    np.testing.assert_allclose(dm.mass_matrices(np.array([0.7]))[0], want, rtol=1e-14)
+
+
+def test_torque_limit_clips_both_signs():
+    arm = dataclasses.replace(arm_info(), torque_limit=np.array([3.0, 3.0]))
+    for e in ((0.05, -0.03), (-0.05, 0.03)):
+        free, _ = step(configured(), (0.3, 0.9), (0.4, -0.2), e, (0.4 * np.sign(e[0]), -0.2))
+        lim, _ = step(configured(arm=arm), (0.3, 0.9), (0.4, -0.2), e, (0.4 * np.sign(e[0]), -0.2))
+        assert np.all(np.abs(free) > 3.0)
+        np.testing.assert_array_equal(lim, np.copysign(3.0, free))
+
+
+def test_every_input_of_the_fuzzy_systems_is_read():
+    """With sets on q1 as well (the default has one: the plant does not depend on q1), the update reads
+    q1 into both systems: tau_c against F_hat and G_hat from the reference basis at the measured state."""
+    c = configured(sets_f=[3, 3, 3, 3], sets_g=[3, 5], supervisor="off", gamma=0.0, alpha=0.0)
+    rng = np.random.default_rng(31)
+    c.reset(0.0, JointState([0.0, 0.0], [0.0, 0.0]))
+    # a prior that depends on q1, so that reading q1 wrongly changes the torque
+    c.phi_f[:] = rng.normal(0.0, 50.0, c.phi_f.shape)
+    c.phi_g[:] = c.phi_g + 0.1 * np.abs(rng.normal(0.0, 1.0, c.phi_g.shape)) * np.eye(2)[:, :, None]
+    c._sync()
+    for _ in range(5):
+        q, qd = rng.uniform([-0.2, -0.2], [1.3, 1.8]), rng.uniform(-4.0, 4.0, 2)
+        e, ed = rng.normal(0.0, 0.02, 2), rng.normal(0.0, 0.2, 2)
+        ref = Reference(q + e, qd + ed, np.zeros(2))
+        F = c.phi_f @ c.fz_f.basis_full(np.concatenate([q, qd]))
+        G = c.phi_g @ c.fz_g.basis_full(q)
+        tau = c.update(0.0, 1e-3, JointState(q, qd), ref)
+        np.testing.assert_allclose(tau, np.linalg.solve(G, -F + 45.0 * (ref.qd_m - qd) + 500.0 * (ref.q_m - q)),
+                                   rtol=1e-9, atol=1e-9)

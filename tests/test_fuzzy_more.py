@@ -205,3 +205,27 @@ def test_batch_of_narrow_sets_far_apart_stays_finite():
     assert np.all(np.isfinite(batch))
     for x, row in zip(xs, batch):
         np.testing.assert_allclose(row, g.basis(x), atol=1e-12)
+
+
+def test_fit_without_ridge_is_the_minimum_norm_least_squares_solution():
+    """Rules that no sample reaches (narrow sets: their basis underflows to exactly 0) make the normal
+    equations singular; without a ridge the fit is numpy's least-squares solution, which leaves them at 0."""
+    g = FuzzyGrid([0.0], [1.0], [5], width=0.05)
+    xs = np.linspace(0.0, 0.3, 30)[:, None]
+    ys = np.sin(3.0 * xs[:, 0])
+    A = np.array([g.basis_full(x) for x in xs])
+    assert np.all(A[:, 3:] == 0.0)  # the sets at 0.75 and 1.0 see nothing
+    phi = g.fit(xs, ys)
+    np.testing.assert_allclose(phi, np.linalg.lstsq(A, ys, rcond=None)[0], rtol=1e-9, atol=1e-12)
+    assert np.all(phi[3:] == 0.0)
+
+
+def test_shared_basis_clips_extreme_inputs_on_both_sides():
+    f = FuzzyGrid([0.0, 0.0], [1.0, 2.0], [2, 3])
+    h = FuzzyGrid([0.0], [1.0], [4])
+    bank = SharedBasis([f, h], [(0, 1), (1,)])
+    for x in ([1e300, -1e300], [-1e300, 1e300]):
+        xf, xh = bank.evaluate(np.array(x))
+        assert np.all(np.isfinite(xf)) and np.all(np.isfinite(xh))
+        np.testing.assert_allclose(xf, f.basis(x), atol=1e-15)
+        np.testing.assert_allclose(xh, h.basis([x[1]]), atol=1e-15)

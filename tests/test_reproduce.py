@@ -328,3 +328,34 @@ def test_the_report_says_when_gains_were_not_tuned_on_equal_terms():
     assert len(warnings) == 2
     assert "not tuned on equal terms: budget" in warnings[0] and "`iafc` 4" in warnings[0]
     assert "train" in warnings[0] and "were tuned on `paper`" in warnings[1]
+
+
+def test_ctrl_c_keeps_the_finished_runs_and_removes_the_half_written_ones(tmp_path):
+    """SIGINT in the middle of a reproduction: exit 130, no report, and every run directory left behind
+    is a finished run (metrics.json); the runs the killed workers were writing are removed."""
+    import signal
+    import sys
+    import time
+
+    from procs import with_default_sigint
+
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "tt3000", "reproduce", "--out", str(out), "--set", "duration=2", "--workers", "1", "-q"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=with_default_sigint)
+    deadline = time.monotonic() + 120
+    # wait for one finished run and one in flight (a run directory without metrics.json yet)
+    while time.monotonic() < deadline and proc.poll() is None:
+        dirs = [d for d in (out / "runs").glob("*") if d.is_dir()] if (out / "runs").is_dir() else []
+        if any((d / "metrics.json").is_file() for d in dirs) and any(not (d / "metrics.json").is_file() for d in dirs):
+            break
+        time.sleep(0.02)
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted" in err
+    left = [d for d in (out / "runs").iterdir() if d.is_dir()]
+    assert left and all((d / "metrics.json").is_file() for d in left), [d.name for d in left]
+    assert f"{len(left)} finished run(s) kept" in err
+    assert not (out / "report.md").exists() and not (out / "verdicts.json").exists()

@@ -60,7 +60,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         executor.abort()
         bar.close()
-        print(f"tt3000: interrupted; the finished runs are in {out / 'runs'}", file=sys.stderr)
+        kept, removed = reproduce.discard_unfinished(out / "runs")
+        print(f"tt3000: interrupted; {kept} finished run(s) kept in {out / 'runs'}"
+              + (f", {removed} unfinished removed" if removed else "")
+              + "; no report was written (rerun reproduce with a new --out)", file=sys.stderr)
         return 130
     executor.close()
     bar.close()

@@ -231,6 +231,27 @@ def run(out: Path, overrides: Mapping[str, Any], gains: Mapping[str, Gains], exe
     return specs, outcomes, time.perf_counter() - t0
 
 
+def discard_unfinished(runs: Path) -> tuple[int, int]:
+    """After an interrupted reproduction: remove the run directories that have no metrics.json (runs in
+    flight when the workers were killed, half-written); returns (finished runs kept, unfinished removed).
+    A reproduction cannot be resumed (its --out must be new), so a half-written run is of no use, and
+    a reader that trusted it would read a run that never ended."""
+    import shutil
+
+    kept = removed = 0
+    if not runs.is_dir():
+        return 0, 0
+    for d in sorted(runs.iterdir()):
+        if not d.is_dir():
+            continue
+        if (d / "metrics.json").is_file():
+            kept += 1
+        else:
+            shutil.rmtree(d, ignore_errors=True)
+            removed += 1
+    return kept, removed
+
+
 def write_products(out: Path, specs: list[RunSpec], outcomes: list[dict[str, Any]], overrides: Mapping[str, Any],
                    elapsed: float, gains: Mapping[str, Gains] | None = None) -> str:
     """reproduce.rrd, figures, report.md and verdicts.json from finished runs; returns the console summary."""

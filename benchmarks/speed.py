@@ -11,9 +11,9 @@ and are checked against the project's targets:
   callback installed);
 * an IAFC run of ``paper`` costs at most 3x the PD run; Slotine-Li at most 2x;
 * writing the recording adds at most 10 % to a run (a run: simulation and its outputs
-  config.json, timeseries.csv, metrics.json);
+  config.json, timeseries.parquet, metrics.json);
 * 2 workers finish a sweep of 8 runs (``tt3000 sweep``, 8 replicates of pd on paper) at least 1.7x
-  faster than 1.
+  faster than 1 (in a process of its own that, like the command, has not imported rerun).
 
 It also reports whole processes as a user starts them (no target): ``python -c "import mujoco"``,
 ``tt3000 --help``, ``tt3000 list`` and ``tt3000 run --no-record`` of pd on paper.
@@ -43,10 +43,8 @@ import numpy as np  # noqa: E402
 from tt3000.runner.config.registry import discover, instantiate  # noqa: E402
 from tt3000.runner.config.scenario import load_scenario  # noqa: E402
 from tt3000.runner.execute.experiment import execute, geometry, prepare, versions  # noqa: E402
-from tt3000.runner.results.recording import write_run_recording  # noqa: E402
 from tt3000.runner.sim.loop import simulate  # noqa: E402
 from tt3000.runner.sim.plant import Plant  # noqa: E402
-from tt3000.runner.studies.sweep import build_spec, run_sweep  # noqa: E402
 
 
 class ZeroTorque:
@@ -97,13 +95,18 @@ def time_outputs(scenario: Any, tmp: Path) -> tuple[float, float]:
     t0 = time.perf_counter()
     result, _ = execute(prep, tmp / "run", record=False)
     run = time.perf_counter() - t0
+    from tt3000.runner.results.recording import write_run_recording  # imports rerun (see time_sweeps)
+
     t0 = time.perf_counter()
     write_run_recording(tmp / "run" / "recording.rrd", result, geometry(prep.plant), prep.config())
     return run, time.perf_counter() - t0
 
 
 def time_sweep(workers: int, tmp: Path, k: int) -> float:
-    """Seconds for ``tt3000 sweep`` of 8 pd runs of paper (8 replicates) into a fresh directory."""
+    """Seconds for a sweep of 8 pd runs of paper (8 replicates, ``tt3000 sweep``'s run_sweep) into a fresh
+    directory."""
+    from tt3000.runner.studies.sweep import build_spec, run_sweep
+
     spec = build_spec({"controllers": ["pd"], "scenarios": ["paper"], "seeds": 8})
     t0 = time.perf_counter()
     outcome = run_sweep(spec, tmp / f"sweep-{workers}-{k}", workers=workers, progress=False)
@@ -111,6 +114,30 @@ def time_sweep(workers: int, tmp: Path, k: int) -> float:
     if outcome.counts != {"ok": 8}:
         raise SystemExit(f"benchmark sweep did not finish 8 runs ok: {outcome.counts}")
     return elapsed
+
+
+def time_sweeps(repeats: int) -> dict[str, list[float]]:
+    """The sweep cases, measured in a process of their own that has not imported rerun, as ``tt3000 sweep``
+    has not: a process that has imported rerun (this one, for the recording case) spawns its workers
+    instead of forking them (tt3000.runner.execute.pool).  After a warm-up sweep, 1 and 2 workers
+    alternate ``repeats`` times."""
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--sweeps", str(repeats)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=1800)
+    if proc.returncode != 0:
+        raise SystemExit(f"benchmark sweeps failed: {proc.stderr[-2000:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _sweeps_main(repeats: int) -> int:
+    out: dict[str, list[float]] = {"sweep of 8 pd runs, 1 worker": [], "sweep of 8 pd runs, 2 workers": []}
+    with tempfile.TemporaryDirectory() as tmpdir:
+        tmp = Path(tmpdir)
+        time_sweep(2, tmp, -1)  # warm-up: imports and caches of this process
+        for k in range(repeats):
+            out["sweep of 8 pd runs, 1 worker"].append(time_sweep(1, tmp, k))
+            out["sweep of 8 pd runs, 2 workers"].append(time_sweep(2, tmp, k))
+    print(json.dumps(out))
+    return 0
 
 
 def time_process(args: list[str], cwd: Path) -> float:
@@ -134,7 +161,10 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--json", default="benchmarks/speed.json", help="where to write the results")
+    ap.add_argument("--sweeps", type=int, metavar="N", help=argparse.SUPPRESS)  # the child of time_sweeps
     args = ap.parse_args(argv)
+    if args.sweeps is not None:
+        return _sweeps_main(args.sweeps)
 
     scenario = load_scenario("paper")
     available = discover()
@@ -152,9 +182,8 @@ def main(argv: list[str] | None = None) -> int:
 
     with tempfile.TemporaryDirectory() as tmpdir:
         tmp = Path(tmpdir)
-        # warm-up: imports, caches, the forkserver
+        # warm-up: imports, caches
         time_run(scenario, ZeroTorque)
-        time_sweep(2, tmp, -1)
         for k in range(args.repeats):
             add("raw mj_step (model with its friction)", time_raw(scenario))
             add("run, zero-torque controller", time_run(scenario, ZeroTorque))
@@ -168,9 +197,7 @@ def main(argv: list[str] | None = None) -> int:
             add("process: tt3000 run --no-record, pd on paper",
                 time_process(["-m", "tt3000", "run", "--controller", "pd", "--scenario", "paper", "--out",
                               str(tmp / f"proc-{k}"), "--no-record"], tmp))
-            if k < max(3, args.repeats // 2):
-                add("sweep of 8 pd runs, 1 worker", time_sweep(1, tmp, k))
-                add("sweep of 8 pd runs, 2 workers", time_sweep(2, tmp, k))
+    times.update(time_sweeps(max(3, args.repeats // 2)))
 
     med = {k: statistics.median(v) for k, v in times.items()}
     ratios = [

@@ -52,6 +52,11 @@ FAULTS = textwrap.dedent("""
         def telemetry(self):
             return {"x": np.zeros(2) if self.t < 0.05 else np.zeros(3)}
 
+    class ComplexTelemetry(ShapeTelemetry):
+        name = "complex_telemetry"
+        def telemetry(self):
+            return {"x": np.zeros(2) if self.t < 0.05 else np.zeros(2) + 1j}
+
     class Interrupts(Base):
         name = "interrupts"
         def update(self, t, dt, state, ref):
@@ -99,6 +104,7 @@ def _rows_up_to(out: Path, t_last: float) -> None:
 @pytest.mark.parametrize("cls, fragment, t_last", [
     ("StringTelemetry", "telemetry() returned str", None),
     ("ShapeTelemetry", "telemetry 'x' changed from shape (2,)", 0.049),
+    ("ComplexTelemetry", "telemetry 'x' changed from shape (2,) (real numbers) to ndarray", 0.049),
     ("Interrupts", "raised KeyboardInterrupt (not a Ctrl-C", 0.049),
     ("Complex", "returned ndarray of complex128", None),
     ("Exits", "exited with code 7", 0.049),
@@ -182,3 +188,29 @@ def test_workers_end_when_the_sweep_is_killed(plugin, tmp_path):
                  (Path(f"/proc/{w}/stat").read_text().rsplit(")", 1)[1].split()[0:1] or ["Z"])}
         time.sleep(0.1)
     assert not alive, f"workers {sorted(alive)} outlived their killed parent"
+
+
+def test_workers_are_forked_only_from_a_process_without_threads_that_could_hold_a_lock():
+    """The pool forks its workers (they start at once, with every module inherited) only where that is
+    safe: no Python thread but the main one, and rerun (native threads without fork handlers) not
+    loaded; otherwise it spawns them.  numpy's BLAS pool (a native thread with fork handlers) does not
+    prevent forking on Python 3.11."""
+    code = textwrap.dedent("""
+        import sys, threading
+        import numpy
+        from tt3000.runner.execute import pool
+        plain = pool._context().get_start_method()
+        stop = threading.Event()
+        t = threading.Thread(target=stop.wait); t.start()
+        threaded = pool._context().get_start_method()
+        stop.set(); t.join()
+        after = pool._context().get_start_method()
+        import rerun
+        print(plain, threaded, after, pool._context().get_start_method())
+    """)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    plain, threaded, after, with_rerun = r.stdout.split()
+    if sys.platform.startswith("linux") and sys.version_info < (3, 12):
+        assert plain == after == "fork"
+    assert threaded == "spawn" and with_rerun == "spawn"

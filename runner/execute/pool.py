@@ -55,15 +55,42 @@ def update_limit(task: dict[str, Any]) -> float:
     return max(UPDATE_TIMEOUT_MIN_S, UPDATE_TIMEOUT_PERIODS * dt)
 
 
-def _single_threaded() -> bool:
+def _os_threads() -> int:
     try:
-        return len(os.listdir("/proc/self/task")) == 1
+        return len(os.listdir("/proc/self/task"))
     except OSError:
+        return 0
+
+
+def _fork_is_safe() -> bool:
+    """Whether workers may be forked: no Python thread but the main one (a thread of ours, of dask or of
+    rerun could hold a lock a forked child then waits on forever).  Native thread pools that register
+    fork handlers do not count: OpenBLAS's (numpy starts one thread per extra core at import, so every
+    process of this project has one) and jemalloc's background thread (pyarrow).  Python 3.12 and later
+    warn on any fork of a process with more than one OS thread, so there only a process with one forks.
+    rerun's native threads (a recording written in this process) register no such handlers: a process
+    that has imported rerun spawns its workers."""
+    if threading.active_count() != 1 or "rerun_bindings" in sys.modules:
         return False
+    if sys.version_info >= (3, 12):
+        return _os_threads() == 1
+    return _os_threads() >= 1
+
+
+def _preload() -> None:
+    """Import in the parent what every run imports, so that forked workers inherit it: paid once, not
+    once per worker (half a second each: the simulation's modules and pyarrow's Parquet writer)."""
+    import tt3000.runner.execute.experiment  # noqa: F401
+    import tt3000.runner.results.timeseries  # noqa: F401
+
+    try:
+        import pyarrow.parquet  # noqa: F401
+    except ImportError:  # CSV time series still work
+        pass
 
 
 def _context() -> Any:
-    if sys.platform.startswith("linux") and "fork" in mp.get_all_start_methods() and _single_threaded():
+    if sys.platform.startswith("linux") and "fork" in mp.get_all_start_methods() and _fork_is_safe():
         return mp.get_context("fork")
     return mp.get_context("spawn")
 
@@ -149,6 +176,8 @@ class WorkerPool(Backend):
         self.n = max(1, int(workers))
         self.grace, self.setup_limit = grace, setup_limit
         self._ctx = _context()
+        if self._ctx.get_start_method() == "fork":
+            _preload()
         self._workers: list[_Worker] = []
         self._tmp: str | None = None
 

@@ -207,11 +207,21 @@ class Session:
         elif not isinstance(tel, Mapping):
             raise Stop("failed", f"{self.label}: telemetry() returned {type(tel).__name__} at t = "
                                  f"{self.t_all[row]:.4f} s, expected a mapping (as at its first call)")
+        shapes = self._tel_shapes
         for k, arr in log.items():
             if k in tel:
                 v = tel[k]
+                shape = shapes[k]
+                tv = type(v)
+                # the common types first (np.shape dispatches slowly, and this runs every period)
+                if tv is float or tv is int:
+                    ok = shape == ()
+                elif tv is np.ndarray:
+                    ok = v.shape == shape and v.dtype.kind in "fiub"
+                else:
+                    ok = not isinstance(v, (str, bytes, complex)) and np.shape(v) == shape
                 try:
-                    if isinstance(v, (str, bytes, complex)) or np.shape(v) != self._tel_shapes[k]:
+                    if not ok:
                         raise ValueError
                     arr[row] = v
                 except (TypeError, ValueError):

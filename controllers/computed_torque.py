@@ -38,16 +38,11 @@ class ComputedTorque(ControllerBase):
         "min_eig": Param(0.0, "eigenvalue floor applied to M_hat, kg m^2 (0: eq. 4.2 as printed)", low=0.0),
     }
 
-    def __init__(self, **params: Any) -> None:
-        super().__init__(**params)
-        self._tau = np.zeros(0)
-
     def configure(self, arm: ArmInfo) -> None:
         super().configure(arm)
         self.kp = self.vector("kp", arm.n)
         self.kv = self.vector("kv", arm.n)
         self.model = arm.nominal.with_payload(self.p["payload"]) if self.p["payload"] else arm.nominal
-        self._tau = np.zeros(arm.n)
 
     def update(self, t: float, dt: float, state: JointState, ref: Reference) -> np.ndarray:
         e = ref.q_m - state.q
@@ -62,7 +57,6 @@ class ComputedTorque(ControllerBase):
             tau = tau + self.model.friction.torque(state.qd)
         elif mode == "desired":
             tau = tau + self.model.friction.torque(ref.qd_m)
-        self._tau = tau
         return tau
 
     def telemetry(self) -> dict[str, Any]:

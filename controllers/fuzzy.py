@@ -200,7 +200,7 @@ class FuzzyGrid:
         xs = np.clip(xs, self._xlo_all, self._xhi_all)
         out = np.ones((xs.shape[0], 1))
         for i in range(self.n_inputs):
-            z = (xs[:, i : i + 1] - self.centres[i][None, :]) * (0.0 if np.isinf(self.sigmas[i]) else 1.0 / self.sigmas[i])
+            z = (xs[:, i : i + 1] - self.centres[i][None, :]) * (1.0 / self.sigmas[i])  # 1 / inf = 0: one set
             z2 = z * z
             mu = np.exp(-(z2 - z2.min(axis=1, keepdims=True)))
             nu = mu / mu.sum(axis=1, keepdims=True)
@@ -213,8 +213,7 @@ class FuzzyGrid:
         Slower than :meth:`basis` (R m exponentials); kept for tests and clarity.
         """
         x = np.clip(np.asarray(x, dtype=float), self._xlo_all, self._xhi_all)
-        with np.errstate(divide="ignore"):
-            inv = np.where(np.isinf(self.sigmas), 0.0, 1.0 / self.sigmas)
+        inv = 1.0 / self.sigmas  # widths are > 0; an input with one set has sigma = inf, so 1 / sigma = 0
         z = (x[None, :] - self.rule_centres()) * inv[None, :]
         e = (z * z).sum(axis=1)
         w = np.exp(-(e - e.min()))

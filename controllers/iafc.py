@@ -411,20 +411,20 @@ class IAFC(ControllerBase):
         phi_g[...] = self._anchor + t * (phi_g - self._anchor)
         return t
 
-    def _restore_g(self, cand: np.ndarray | None) -> None:
-        """Run time: floor on the candidate rules (None: all), then the norm bound; refresh the trackers."""
+    def _restore_g(self, cand: np.ndarray) -> None:
+        """Run time: floor on the candidate rules (indices), then the norm bound; refresh the trackers.
+
+        Every rule's slack is >= 0 afterwards (the candidates are lifted to a hair above the floor, the
+        others had slack >= 0), and the pull toward the anchor scales each slack by exactly t."""
         phi_g = self.phi_g
         changed, lo = self._floor_g(phi_g, cand)
-        if cand is None:
-            self._slack_l = lo - self.g_floor
-        else:
-            self._slack_l[cand] = lo - self.g_floor
+        self._slack_l[cand] = lo - self.g_floor
         rows = phi_g.reshape(self.n, -1)
-        sq = np.einsum("ij,ij->i", rows, rows) if changed or cand is None or max(self._ng2) > self._near_g2 else None
+        # the exact norms are needed only when the floor moved phi_g or a tracked norm is near its bound
+        sq = np.einsum("ij,ij->i", rows, rows) if changed or max(self._ng2) > self._near_g2 else None
         if sq is not None:
             t = self._norm_g(phi_g, sq)
             if t < 1.0:
-                np.maximum(self._slack_l, 0.0, out=self._slack_l)
                 self._slack_l *= t
                 sq = np.einsum("ij,ij->i", rows, rows)
             self._ng2 = sq.tolist()

@@ -8,7 +8,7 @@ the nominal model (``friction_ff``) compensates the identified friction at the d
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 
@@ -26,20 +26,14 @@ class PD(ControllerBase):
         "friction_ff": Param(False, "add the nominal friction at the desired velocity", kind="bool"),
     }
 
-    def __init__(self, **params: Any) -> None:
-        super().__init__(**params)
-        self._tau = np.zeros(0)
-
     def configure(self, arm: ArmInfo) -> None:
         super().configure(arm)
         self.kp = self.vector("kp", arm.n)
         self.kd = self.vector("kd", arm.n)
         self._friction = arm.nominal.friction
-        self._tau = np.zeros(arm.n)
 
     def update(self, t: float, dt: float, state: JointState, ref: Reference) -> np.ndarray:
         tau = self.kp * (ref.q_m - state.q) + self.kd * (ref.qd_m - state.qd)
         if self.p["friction_ff"]:
             tau = tau + self._friction.torque(ref.qd_m)
-        self._tau = tau
         return tau

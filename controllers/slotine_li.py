@@ -29,14 +29,16 @@ N_PARAMS = len(PARAM_NAMES)
 
 def _fill_regressor(Y: np.ndarray, q2: float, qd1: float, qd2: float,
                     qr1: float, qr2: float, qrr1: float, qrr2: float) -> None:
-    """Write Y(q, qd, qr_dot, qr_dd), (2, 12), into Y in place (plain floats, no allocation)."""
+    """Write Y(q, qd, qr_dot, qr_dd), (2, 12), into Y in place (plain floats, no allocation).
+
+    Only the entries that can be non-zero are written: Y must come zeroed (np.zeros), as both callers
+    allocate it; its structural zeros (Y[0, 3], Y[1, 0], each row's friction columns of the other
+    joint) are never touched."""
     c = math.cos(q2)
     sn = math.sin(q2)
     Y[0, 0] = qrr1
     Y[0, 1] = qrr2
     Y[0, 2] = c * (2.0 * qrr1 + qrr2) - sn * (qd2 * qr1 + (qd1 + qd2) * qr2)
-    Y[0, 3] = 0.0
-    Y[1, 0] = 0.0
     Y[1, 1] = qrr1
     Y[1, 2] = c * qrr1 + sn * qd1 * qr1
     Y[1, 3] = qrr2

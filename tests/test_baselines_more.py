@@ -109,3 +109,12 @@ def test_eigen_floor_branches():
     w, V = np.linalg.eigh(M)
     np.testing.assert_allclose(_eigen_floor(M, 0.5), (V * np.maximum(w, 0.5)) @ V.T, atol=1e-14)
     np.testing.assert_allclose(np.linalg.eigvalsh(_eigen_floor(M, 4.0)), [4.0, 4.0], atol=1e-14)
+
+
+@pytest.mark.parametrize("cls", [PD, ComputedTorque])
+def test_configure_keeps_the_arm_as_the_base_class_documents(arm, cls):
+    """ControllerBase.configure stores the ArmInfo in self.arm (a plug-in that subclasses a built-in
+    reads it there); the built-ins call it first, with the arm they were given."""
+    c = cls()
+    c.configure(arm)
+    assert c.arm is arm

@@ -97,10 +97,13 @@ def _config() -> dict:
     return tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["mutmut"]
 
 
-def _equivalent() -> dict[str, str]:
+def _explained() -> tuple[dict[str, str], dict[str, str]]:
+    """(equivalent survivors, survivors no test kills yet), each mutant name -> the reason."""
     if not EQUIVALENT.is_file():
-        return {}
-    return {k: str(v) for k, v in tomllib.loads(EQUIVALENT.read_text()).get("equivalent", {}).items()}
+        return {}, {}
+    data = tomllib.loads(EQUIVALENT.read_text(encoding="utf-8"))
+    return ({k: str(v) for k, v in data.get("equivalent", {}).items()},
+            {k: str(v) for k, v in data.get("not_killed", {}).items()})
 
 
 # exit codes of mutmut 3's workers (mutmut.stats.status_by_exit_code)
@@ -113,7 +116,7 @@ def score(json_path: str | None) -> int:
     import fnmatch
 
     patterns = _config().get("only_mutate", ["*"])
-    equivalent = _equivalent()
+    equivalent, gaps = _explained()
     rows, survivors = [], []
     for meta in sorted((STAGE / "mutants").rglob("*.py.meta")):
         rel = meta.relative_to(STAGE / "mutants").as_posix()[: -len(".meta")]
@@ -145,8 +148,12 @@ def score(json_path: str | None) -> int:
     print("\nscore = killed / total; +timeout = (killed + timeout) / total; 'other': no tests, suspicious, not checked")
     print("\nsurvivors:")
     for k in survivors:
-        print(f"  {k}" + (f"  [equivalent: {equivalent[k]}]" if k in equivalent else "  [NOT EXPLAINED]"))
-    stale = sorted(set(equivalent) - set(survivors))
+        why = (f"[equivalent: {equivalent[k]}]" if k in equivalent else
+               f"[not killed: {gaps[k]}]" if k in gaps else "[NOT EXPLAINED]")
+        print(f"  {k}  {why}")
+    print(f"\n{sum(k in equivalent for k in survivors)} equivalent, {sum(k in gaps for k in survivors)} not killed "
+          f"(a test could), {sum(k not in equivalent and k not in gaps for k in survivors)} not explained")
+    stale = sorted((set(equivalent) | set(gaps)) - set(survivors))
     if stale:
         print("\nlisted as equivalent but not a survivor (killed now, or renumbered: check the list):")
         for k in stale:

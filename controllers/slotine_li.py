@@ -192,7 +192,6 @@ class SlotineLi(ControllerBase):
 
     def reset(self, t: float, state: JointState) -> None:
         self.a_hat = self.a0.copy()
-        self._s[:] = 0.0
         self._q2, self._s1, self._s2 = float(state.q[1]), 0.0, 0.0
 
     # ------------------------------------------------------------------ control

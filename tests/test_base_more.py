@@ -286,3 +286,14 @@ def test_base_lifecycle_defaults():
     assert c.telemetry() == {}
     with pytest.raises(NotImplementedError):
         c.update(0.0, 0.001, JointState([0.0], [0.0]), Reference([0.0], [0.0], [0.0]))
+
+
+# -- added after the first full mutation run (docs/mutation.md) ---------------------------------------
+
+
+@pytest.mark.parametrize("kind, value", [("vector", [1.0, "x"]), ("list", (2.0, math.inf))])
+def test_a_bad_element_of_a_vector_or_list_parameter_is_reported_under_the_parameters_name(kind, value):
+    p = Param((1.0, 1.0), "two numbers", kind=kind)
+    with pytest.raises(ConfigError) as exc:
+        p.coerce("gains_of_joints", value)
+    assert str(exc.value).startswith("parameter 'gains_of_joints': expected a")

@@ -229,3 +229,26 @@ def test_shared_basis_clips_extreme_inputs_on_both_sides():
         assert np.all(np.isfinite(xf)) and np.all(np.isfinite(xh))
         np.testing.assert_allclose(xf, f.basis(x), atol=1e-15)
         np.testing.assert_allclose(xh, h.basis([x[1]]), atol=1e-15)
+
+
+# -- added after the first full mutation run (docs/mutation.md) ---------------------------------------
+
+
+def test_a_single_set_sits_mid_range_and_a_two_set_input_clips_its_spacing_times_out():
+    """An input with one set has its centre at the middle of a range that is not centred on 0; an input
+    with two sets on [0, 2] (spacing 2) is clipped CLIP_SPACINGS spacings below its lowest centre."""
+    g = FuzzyGrid([1.0, 0.0], [3.0, 2.0], [1, 2])
+    np.testing.assert_array_equal(g.centres[0], [2.0])
+    np.testing.assert_array_equal(g.rule_centres(), [[2.0, 0.0], [2.0, 2.0]])
+    clipped = 0.0 - CLIP_SPACINGS * 2.0
+    nu = g.memberships([0.0, -1e6])[1]
+    np.testing.assert_allclose(nu, gauss_nu(clipped, [0.0, 2.0], 2.0), rtol=1e-12, atol=1e-300)
+
+
+def test_a_bank_of_grids_with_no_input_of_several_sets_gives_the_constant_basis():
+    """Grids whose every input has a single set have the one rule xi = [1], in a shared bank too."""
+    g = FuzzyGrid([0.0, 5.0], [1.0, 6.0], [1, 1])
+    bank = SharedBasis([g, g], [[0, 1], [1, 0]])
+    for xi in bank.evaluate(np.array([0.5, 7.0])):
+        np.testing.assert_array_equal(xi, [1.0])
+    np.testing.assert_array_equal(g.basis([0.2, 5.5]), [1.0])

@@ -395,3 +395,47 @@ def test_every_input_of_the_fuzzy_systems_is_read():
         tau = c.update(0.0, 1e-3, JointState(q, qd), ref)
         np.testing.assert_allclose(tau, np.linalg.solve(G, -F + 45.0 * (ref.qd_m - qd) + 500.0 * (ref.q_m - q)),
                                    rtol=1e-9, atol=1e-9)
+
+
+# -- added after the first full mutation run (docs/mutation.md) ---------------------------------------
+
+
+def test_printed_sign_supervisor_pushes_each_joint_by_the_sign_of_its_own_s():
+    """supervisor = "sign" (A.3 as printed): tau_s,i = sgn(s_i) kappa, the same kappa on both joints, with
+    s = B^T P X from a Lyapunov solve written here; e of opposite signs gives pushes of opposite signs."""
+    kp, kv = 500.0, 45.0
+    c = configured(kp=kp, kv=kv, supervisor="sign", V_bar=0.0)
+    e, ed = np.array([-0.1, 0.08]), np.array([0.0, 0.0])
+    P = P_block(kp, kv, 2000.0, 1.0)
+    s = np.array([P[1] @ [e[0], ed[0]], P[1] @ [e[1], ed[1]]])
+    assert s[0] < 0.0 < s[1]
+    _, tel = step(c, [0.3, 0.9], [0.0, 0.0], e, ed)
+    ts = tel["tau_s"]
+    assert tel["supervisor"] == 1.0 and abs(ts[0]) > 0.0
+    assert abs(ts[0]) == abs(ts[1])
+    np.testing.assert_array_equal(np.sign(ts), np.sign(s))
+
+
+def test_the_supervisor_bounds_are_the_designer_models_extremes_over_its_grid():
+    """F^u, G^u and G_l against the designer model evaluated point by point (DesignerModel.F and
+    mass_matrix, not the vectorised F_box and mass_matrices the controller uses): the extremes over
+    its q2 grid, both payloads (none and the rated one) and the 9 x 9 velocity grid of +-qd_max,
+    times the margin (1 + bound_margin).  The arm's velocity limits are made unequal, so that the two
+    axes of the grid are told apart."""
+    arm = dataclasses.replace(arm_info(), qd_max=np.array([6.0, 4.5]))
+    c = configured(arm)
+    mdl, margin = c.model, 1.0 + c.p["bound_margin"]
+    v = np.linspace(-1.0, 1.0, 9)
+    box = np.array([(a * arm.qd_max[0], b * arm.qd_max[1]) for a in v for b in v])
+    f_hi, g_hi, g_lo = 0.0, 0.0, math.inf
+    q2s = np.repeat(mdl.q2_grid, len(box))
+    qds = np.tile(box, (len(mdl.q2_grid), 1))
+    for payload in (0.0, float(arm.payload_rating)):
+        for q2 in mdl.q2_grid:
+            lam = np.linalg.eigvalsh(mdl.mass_matrix(float(q2), payload))
+            g_hi, g_lo = max(g_hi, 1.0 / lam[0]), min(g_lo, 1.0 / lam[1])
+        f_hi = max(f_hi, float(np.linalg.norm(mdl.F(q2s, qds, payload), axis=1).max()))
+    assert arm.payload_rating > 0.0
+    assert c.G_u == pytest.approx(margin * g_hi, rel=1e-12)
+    assert c.G_l == pytest.approx(g_lo / margin, rel=1e-12)
+    assert c.F_u == pytest.approx(margin * f_hi, rel=1e-9)

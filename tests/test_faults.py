@@ -104,7 +104,7 @@ def _rows_up_to(out: Path, t_last: float) -> None:
 @pytest.mark.parametrize("cls, fragment, t_last", [
     ("StringTelemetry", "telemetry() returned str", None),
     ("ShapeTelemetry", "telemetry 'x' changed from shape (2,)", 0.049),
-    ("ComplexTelemetry", "telemetry 'x' changed from shape (2,) (real numbers) to ndarray", 0.049),
+    ("ComplexTelemetry", "telemetry 'x' changed from shape (2,) (real numbers) to ndarray of complex128", 0.049),
     ("Interrupts", "raised KeyboardInterrupt (not a Ctrl-C", 0.049),
     ("Complex", "returned ndarray of complex128", None),
     ("Exits", "exited with code 7", 0.049),

@@ -72,9 +72,7 @@ def _fork_is_safe() -> bool:
     that has imported rerun spawns its workers."""
     if threading.active_count() != 1 or "rerun_bindings" in sys.modules:
         return False
-    if sys.version_info >= (3, 12):
-        return _os_threads() == 1
-    return _os_threads() >= 1
+    return sys.version_info < (3, 12) or _os_threads() == 1
 
 
 def _preload() -> None:

@@ -225,8 +225,9 @@ class Session:
                         raise ValueError
                     arr[row] = v
                 except (TypeError, ValueError):
-                    raise Stop("failed", f"{self.label}: telemetry '{k}' changed from shape {self._tel_shapes[k]} "
-                                         f"(real numbers) to {type(v).__name__} of shape {np.shape(v)} at "
+                    what = f"ndarray of {v.dtype}" if tv is np.ndarray else tv.__name__
+                    raise Stop("failed", f"{self.label}: telemetry '{k}' changed from shape {shape} "
+                                         f"(real numbers) to {what} of shape {np.shape(v)} at "
                                          f"t = {self.t_all[row]:.4f} s; telemetry keeps the keys and shapes of "
                                          "its first call") from None
 

@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 
-from tt3000.controllers.fuzzy import FuzzyGrid, SharedBasis
+from tt3000.controllers.fuzzy import CLIP_SPACINGS, FuzzyGrid, SharedBasis
 
 CONFIGS = [
     ([-0.2, -0.2, -5.0, -5.0], [1.3, 1.8, 5.0, 5.0], [5, 5, 5, 5], 1.0),
@@ -242,3 +242,247 @@ def test_narrow_sets_far_from_every_centre_stay_finite():
     # halfway between two sets of a narrow grid: the two share the input equally
     nu = g.memberships([0.025, 0.5])[0]
     assert nu[20] == pytest.approx(0.5) and nu[21] == pytest.approx(0.5)
+
+
+# -- pinned for the mutation score (docs/mutation.md) ----------------------------------------
+
+def message(exc_info) -> str:
+    return str(exc_info.value)
+
+
+def gauss_nu(x, centres, sigma):
+    """Normalised Gaussian memberships of one input, written out."""
+    mu = np.array([math.exp(-(((x - c) / sigma) ** 2)) for c in centres])
+    return mu / mu.sum()
+
+
+def test_layout_of_the_grid():
+    g = FuzzyGrid([0.0, -1.0, 2.0], [4.0, 1.0, 3.0], [5, 1, 3], width=0.5)
+    assert g.n_inputs == 3 and g.sets == (5, 1, 3) and g.n_rules == 15 and g.width == 0.5
+    np.testing.assert_array_equal(g.lows, [0.0, -1.0, 2.0])
+    np.testing.assert_array_equal(g.highs, [4.0, 1.0, 3.0])
+    np.testing.assert_array_equal(g.centres[0], [0.0, 1.0, 2.0, 3.0, 4.0])
+    np.testing.assert_array_equal(g.centres[1], [0.0])  # one set: the middle of the range
+    np.testing.assert_array_equal(g.centres[2], [2.0, 2.5, 3.0])
+    np.testing.assert_array_equal(g.sigmas, [0.5, np.inf, 0.25])  # width x spacing
+    assert FuzzyGrid([0.0], [2.0], [3]).sigmas[0] == 1.0  # default width 1
+    assert repr(g) == "FuzzyGrid(sets=[5, 1, 3], lows=[0.0, -1.0, 2.0], highs=[4.0, 1.0, 3.0], width=0.5, rules=15)"
+    assert FuzzyGrid([[0.0]], [[1.0]], [[2]]).n_inputs == 1  # any shape is flattened
+
+
+@pytest.mark.parametrize("x", [[0.3, 0.7, 2.2], [3.9, -0.5, 2.9], [-2.0, 5.0, 2.6]])
+def test_memberships_and_basis_by_hand(x):
+    g = FuzzyGrid([0.0, -1.0, 2.0], [4.0, 1.0, 3.0], [5, 1, 3], width=0.5)
+    nus = g.memberships(x)
+    np.testing.assert_allclose(nus[0], gauss_nu(x[0], [0, 1, 2, 3, 4], 0.5), rtol=1e-12, atol=1e-300)
+    np.testing.assert_array_equal(nus[1], [1.0])
+    np.testing.assert_allclose(nus[2], gauss_nu(x[2], [2.0, 2.5, 3.0], 0.25), rtol=1e-12, atol=1e-300)
+    want = np.multiply.outer(nus[0], nus[2]).ravel()
+    np.testing.assert_allclose(g.basis(x), want, rtol=1e-12, atol=1e-300)
+    np.testing.assert_allclose(g.basis_batch(np.array([x, x]))[1], want, rtol=1e-12, atol=1e-300)
+    nus[0][:] = -1.0  # copies: the next evaluation is not affected
+    np.testing.assert_allclose(g.memberships(x)[0], gauss_nu(x[0], [0, 1, 2, 3, 4], 0.5), rtol=1e-12, atol=1e-300)
+
+
+def test_single_set_inputs_only():
+    g = FuzzyGrid([0.0, 5.0], [1.0, 6.0], [1, 1])
+    assert g.n_rules == 1
+    np.testing.assert_array_equal(g.basis([10.0, -3.0]), [1.0])
+    assert [nu.tolist() for nu in g.memberships([0.2, 0.3])] == [[1.0], [1.0]]
+    np.testing.assert_array_equal(g.basis_batch(np.array([[0.0, 0.0], [9.0, 9.0]])), [[1.0], [1.0]])
+    assert g.value(np.array([2.5]), [0.0, 0.0]) == 2.5
+
+
+def test_basis_writes_into_out_and_returns_copies():
+    g = FuzzyGrid([0.0, 0.0], [1.0, 1.0], [3, 2])
+    out = np.full(6, np.nan)
+    r = g.basis([0.2, 0.9], out=out)
+    assert r is out
+    np.testing.assert_allclose(out, g.basis_full([0.2, 0.9]), rtol=1e-12)
+    a = g.basis([0.2, 0.9])
+    g.basis([0.8, 0.1])
+    np.testing.assert_allclose(a, out, rtol=0)  # a copy, not the work array
+    v = g.basis_view(np.array([0.8, 0.1]))
+    assert v is g.basis_view(np.array([0.3, 0.3]))  # the view is the work array
+
+
+def test_inputs_beyond_the_clip_give_the_same_basis():
+    """Clipping at CLIP_SPACINGS spacings beyond the outer centres changes nothing in double precision."""
+    g = FuzzyGrid([0.0], [1.0], [3])
+    edge = g.basis([1.0 + CLIP_SPACINGS * 0.5])
+    np.testing.assert_array_equal(g.basis([1e6]), edge)
+    # at x = 11 the middle set's share is exp(-(21^2 - 20^2)) = exp(-41), the first's exp(-(22^2 - 20^2))
+    assert edge[1] == pytest.approx(math.exp(-41.0), rel=1e-9)
+    assert edge[0] == pytest.approx(math.exp(-84.0), rel=1e-9)
+    np.testing.assert_array_equal(g.basis([-1e6]), g.basis([0.0 - CLIP_SPACINGS * 0.5]))
+
+
+def test_value_and_gradient():
+    g = FuzzyGrid([0.0, 0.0], [1.0, 1.0], [3, 2])
+    x = [0.3, 0.6]
+    phi = np.arange(6.0)
+    v = g.value(phi, x)
+    assert isinstance(v, float) and v == pytest.approx(float(phi @ g.basis_full(x)), rel=1e-12)
+    bank = np.stack([phi, -phi])
+    np.testing.assert_allclose(g.value(bank, x), [v, -v], rtol=1e-12)
+    np.testing.assert_array_equal(g.gradient(x), g.basis(x))
+    with pytest.raises(ValueError) as e:
+        g.value(np.zeros((2, 5)), x)
+    assert message(e) == "FuzzyGrid.value: consequents must have shape (..., 6), got (2, 5)"
+
+
+def test_ridge_fit_is_the_regularised_normal_equations():
+    g = FuzzyGrid([-1.0, -1.0], [1.0, 1.0], [3, 3])
+    rng = np.random.default_rng(9)
+    xs = rng.uniform(-1.0, 0.0, (40, 2))  # the rules near +1 see almost no samples
+    ys = np.stack([np.sin(xs[:, 0]), xs[:, 1] ** 2], axis=1)  # (N, 2): a bank of two systems
+    A = np.array([g.basis_full(x) for x in xs])
+    ridge = 0.1
+    want = np.linalg.solve(A.T @ A + ridge * np.eye(9), A.T @ ys).T
+    got = g.fit(xs, ys, ridge=ridge)
+    assert got.shape == (2, 9)
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
+    plain = np.linalg.lstsq(A, ys[:, 0], rcond=None)[0]
+    np.testing.assert_allclose(g.fit(xs, ys[:, 0]), plain, rtol=1e-7, atol=1e-9)
+
+
+@pytest.mark.parametrize("args, kwargs, want", [
+    (([0.0], [1.0], []), {}, "FuzzyGrid: needs at least one input (sets is empty)"),
+    (([0.0, 0.0], [1.0], [2, 2]), {}, "FuzzyGrid: lows (2,) and highs (1,) must have one entry per input (2,)"),
+    (([0.0], [1.0, 2.0], [2]), {}, "FuzzyGrid: lows (1,) and highs (2,) must have one entry per input (1,)"),
+    (([0.0, 0.0], [1.0, 1.0], [2, 0]), {}, "FuzzyGrid: every input needs at least one set, got sets = [2, 0]"),
+    (([0.0, 1.0], [1.0, 1.0], [2, 2]), {}, "FuzzyGrid: each range needs finite low < high, got lows = [0.0, 1.0], highs = [1.0, 1.0]"),
+    (([np.nan], [1.0], [2]), {}, "FuzzyGrid: each range needs finite low < high, got lows = [nan], highs = [1.0]"),
+    (([0.0], [np.inf], [2]), {}, "FuzzyGrid: each range needs finite low < high, got lows = [0.0], highs = [inf]"),
+    (([0.0], [1.0], [2]), {"width": -1.0}, "FuzzyGrid: width must be a finite number > 0, got -1.0"),
+    (([0.0], [1.0], [2]), {"width": 0.0}, "FuzzyGrid: width must be a finite number > 0, got 0.0"),
+    (([0.0], [1.0], [2]), {"width": math.inf}, "FuzzyGrid: width must be a finite number > 0, got inf"),
+])
+def test_invalid_grid_messages(args, kwargs, want):
+    with pytest.raises(ValueError) as e:
+        FuzzyGrid(*args, **kwargs)
+    assert message(e) == want
+
+
+def test_smallest_valid_grids():
+    assert FuzzyGrid([0.0], [1e-12], [1]).n_rules == 1
+    assert FuzzyGrid([0.0], [1.0], [2], width=1e-3).sigmas[0] == pytest.approx(1e-3)
+
+
+def test_shape_messages():
+    g = FuzzyGrid([0.0, 0.0], [1.0, 1.0], [3, 3])
+    with pytest.raises(ValueError) as e:
+        g.memberships([0.5])
+    assert message(e) == "FuzzyGrid.memberships: expected an input of shape (2,), got (1,)"
+    with pytest.raises(ValueError) as e:
+        g.basis([0.5, 0.5, 0.5])
+    assert message(e) == "FuzzyGrid.basis: expected an input of shape (2,), got (3,)"
+    with pytest.raises(ValueError) as e:
+        g.basis_batch(np.zeros((4, 3)))
+    assert message(e) == "FuzzyGrid.basis_batch: expected inputs of shape (N, 2), got (4, 3)"
+    np.testing.assert_allclose(g.basis_batch([0.5, 0.5]), [g.basis([0.5, 0.5])])  # one point, 1-D
+
+
+def test_shared_basis_maps_and_messages():
+    f = FuzzyGrid([0.0, 0.0], [1.0, 2.0], [2, 3])
+    h = FuzzyGrid([0.0], [1.0], [4])
+    one = FuzzyGrid([0.0], [1.0], [1])
+    bank = SharedBasis([f, one, h], [(2, 0), (1,), (2,)])  # f reads (x2, x0); h reads x2
+    assert bank.n_inputs == 3
+    x = np.array([1.7, 0.2, 0.4])
+    xf, xo, xh = bank.evaluate(x)
+    np.testing.assert_allclose(xf, f.basis_full([0.4, 1.7]), rtol=1e-12)
+    np.testing.assert_array_equal(xo, [1.0])
+    np.testing.assert_allclose(xh, h.basis_full([0.4]), rtol=1e-12)
+    assert bank.xi[0] is xf and bank.xi[2] is xh
+    np.testing.assert_allclose(bank.evaluate(np.array([1e9, 0.0, -1e9]))[2], h.basis([-1e9]), rtol=1e-12)
+    with pytest.raises(ValueError) as e:
+        SharedBasis([f, h], [(0, 1)])
+    assert message(e) == "SharedBasis: 2 grids but 1 input maps"
+    with pytest.raises(ValueError) as e:
+        SharedBasis([f], [(0, 1, 2)])
+    assert message(e) == "SharedBasis: a grid with 2 inputs got an input map of length 3"
+    only_single = SharedBasis([one, one], [(4,), (0,)])
+    assert only_single.n_inputs == 5
+    assert [v.tolist() for v in only_single.evaluate(np.zeros(5))] == [[1.0], [1.0]]
+    assert SharedBasis([], []).n_inputs == 0
+
+
+def test_integer_inputs_are_evaluated_as_floats():
+    g = FuzzyGrid([0.0, 0.0], [2.0, 2.0], [3, 3])
+    want = g.basis_full([1.0, 2.0])
+    np.testing.assert_allclose(g.basis([1, 2]), want, rtol=1e-12)
+    np.testing.assert_allclose(g.basis(np.array([1, 2])), want, rtol=1e-12)
+    nus = g.memberships(np.array([1, 2]))
+    np.testing.assert_allclose(np.multiply.outer(nus[0], nus[1]).ravel(), want, rtol=1e-12)
+    np.testing.assert_allclose(g.basis_batch(np.array([[1, 2]])), [want], rtol=1e-12)
+    v = g.value(np.arange(9), [1, 2])
+    assert type(v) is float and v == pytest.approx(float(np.arange(9) @ want))
+
+
+def test_extreme_inputs_in_every_form():
+    """Beyond the clip every form gives the edge rule (without the clip, (1e300 - c)^2 overflows to nan)."""
+    g = FuzzyGrid([-1.0, -1.0], [1.0, 1.0], [5, 3])
+    for x in ([1e300, -1e300], [-1e300, 1e300]):
+        want = g.basis(x)
+        np.testing.assert_allclose(g.basis_full(x), want, atol=1e-15)
+        np.testing.assert_allclose(g.basis_batch(np.array([x]))[0], want, atol=1e-15)
+        assert want.max() == pytest.approx(1.0)
+
+
+def test_batch_of_narrow_sets_far_apart_stays_finite():
+    """Each point is shifted by its own nearest set: a batch mixing a point on a centre and one far away
+    (narrow sets: the far one's memberships are all below exp(-700) of the near one's) stays finite."""
+    g = FuzzyGrid([-1.0], [1.0], [41], width=0.01)
+    xs = np.array([[0.0], [1.0 + 10.0 * 0.05], [-0.0125]])
+    batch = g.basis_batch(xs)
+    assert np.all(np.isfinite(batch))
+    for x, row in zip(xs, batch):
+        np.testing.assert_allclose(row, g.basis(x), atol=1e-12)
+
+
+def test_fit_without_ridge_is_the_minimum_norm_least_squares_solution():
+    """Rules that no sample reaches (narrow sets: their basis underflows to exactly 0) make the normal
+    equations singular; without a ridge the fit is numpy's least-squares solution, which leaves them at 0."""
+    g = FuzzyGrid([0.0], [1.0], [5], width=0.05)
+    xs = np.linspace(0.0, 0.3, 30)[:, None]
+    ys = np.sin(3.0 * xs[:, 0])
+    A = np.array([g.basis_full(x) for x in xs])
+    assert np.all(A[:, 3:] == 0.0)  # the sets at 0.75 and 1.0 see nothing
+    phi = g.fit(xs, ys)
+    np.testing.assert_allclose(phi, np.linalg.lstsq(A, ys, rcond=None)[0], rtol=1e-9, atol=1e-12)
+    assert np.all(phi[3:] == 0.0)
+
+
+def test_shared_basis_clips_extreme_inputs_on_both_sides():
+    f = FuzzyGrid([0.0, 0.0], [1.0, 2.0], [2, 3])
+    h = FuzzyGrid([0.0], [1.0], [4])
+    bank = SharedBasis([f, h], [(0, 1), (1,)])
+    for x in ([1e300, -1e300], [-1e300, 1e300]):
+        xf, xh = bank.evaluate(np.array(x))
+        assert np.all(np.isfinite(xf)) and np.all(np.isfinite(xh))
+        np.testing.assert_allclose(xf, f.basis(x), atol=1e-15)
+        np.testing.assert_allclose(xh, h.basis([x[1]]), atol=1e-15)
+
+
+# -- added after the first full mutation run (docs/mutation.md) ---------------------------------------
+
+
+def test_a_single_set_sits_mid_range_and_a_two_set_input_clips_its_spacing_times_out():
+    """An input with one set has its centre at the middle of a range that is not centred on 0; an input
+    with two sets on [0, 2] (spacing 2) is clipped CLIP_SPACINGS spacings below its lowest centre."""
+    g = FuzzyGrid([1.0, 0.0], [3.0, 2.0], [1, 2])
+    np.testing.assert_array_equal(g.centres[0], [2.0])
+    np.testing.assert_array_equal(g.rule_centres(), [[2.0, 0.0], [2.0, 2.0]])
+    clipped = 0.0 - CLIP_SPACINGS * 2.0
+    nu = g.memberships([0.0, -1e6])[1]
+    np.testing.assert_allclose(nu, gauss_nu(clipped, [0.0, 2.0], 2.0), rtol=1e-12, atol=1e-300)
+
+
+def test_a_bank_of_grids_with_no_input_of_several_sets_gives_the_constant_basis():
+    """Grids whose every input has a single set have the one rule xi = [1], in a shared bank too."""
+    g = FuzzyGrid([0.0, 5.0], [1.0, 6.0], [1, 1])
+    bank = SharedBasis([g, g], [[0, 1], [1, 0]])
+    for xi in bank.evaluate(np.array([0.5, 7.0])):
+        np.testing.assert_array_equal(xi, [1.0])
+    np.testing.assert_array_equal(g.basis([0.2, 5.5]), [1.0])

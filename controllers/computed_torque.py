@@ -7,7 +7,7 @@ default evaluated at the desired velocity (feedforward).  At the measured veloci
 Coulomb term switches with every sampled sign change of qd near a reversal and chatters: with exact
 inertia knowledge the steady-state error is 0.46 / 1.18 deg that way, 0.02 / 0.05 deg as feedforward
 (no disturbance, no payload; tests/test_baselines.py).  Eq. 4.2's M_hat is indefinite for |q2| < 25.4 deg
-(PAPER.md, erratum 1): this baseline shows what that imperfect knowledge costs.  The gains are in
+(docs/study.md, erratum 1): this baseline shows what that imperfect knowledge costs.  The gains are in
 acceleration space, so they scale with the inertia.  ``payload`` (kg) adds an assumed point mass at
 the tool flange to the nominal model (a designer who knows the load); default 0.  ``min_eig``
 (kg m^2) raises M_hat's eigenvalues to a floor, the repair a designer who notices erratum 1 would

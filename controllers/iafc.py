@@ -1,4 +1,4 @@
-"""Indirect Adaptive Fuzzy Controller (IAFC) of the reference study (PAPER.md, sections 2.1-2.5, appendix).
+"""Indirect Adaptive Fuzzy Controller (IAFC) of the reference study (docs/study.md; sections 2.1-2.5, appendix).
 
 tau = tau_c + tau_s: certainty-equivalent control (eq. 3.6) through fuzzy estimates F_hat(q, qd) and G_hat(q)
 of qdd = F + G tau (tt3000.controllers.fuzzy, eq. 3.5), the supervisor of A.3 while V_e > V_bar, the adaptive

@@ -2,16 +2,16 @@
   SEIKO D-TRAN TT-3000 SCARA arm, axes T1 and T2 (joints 2 and 3 of the robot).
 
   Every value below has its unit and source in models/README.md.  Inertia: the nearest physically
-  consistent fit to eq. 4.2 of the reference study (python -m models.fit_inertia).  Friction: the
+  consistent fit to eq. 4.2 of the reference study (python -m tt3000.models.fit_inertia).  Friction: the
   study's identified asymmetric viscous and Coulomb law; the symmetric parts are MuJoCo's implicit
   joint damping and frictionloss (real stiction), the asymmetric remainder is added by the runner's
   passive callback from the custom numerics friction_t1 / friction_t2.
   Both axes are vertical: gravity gives no joint torque.
+  No <option>: the physics step and the integrator are the scenario's sim_dt and integrator, which
+  the runner's plant sets on the model (runner/sim/plant.py).
 -->
 <mujoco model="tt3000">
   <compiler angle="degree" autolimits="true"/>
-
-  <option timestep="0.0005" integrator="Euler"/>
 
   <custom>
     <!-- Eq. 4.2 friction, per joint: f_v- f_v+ (N m s/rad) f_c- f_c+ (N m). -->
@@ -19,9 +19,9 @@
     <numeric name="friction_t2" data="7.9495 8.5941 -4.2873 4.2454"/>
     <!-- Geometry the designer knows (m): T1 axis to T2 axis, T2 axis to tool flange. -->
     <numeric name="link_lengths" data="0.35 0.30"/>
-    <!-- Rated payload (kg) and payload body radius (m) used for its inertia (solid sphere). -->
+    <!-- Rated payload (kg): designer knowledge (ArmInfo.payload_rating).  The payload's radius and
+         offset are scenario keys (payload.radius, payload.offset). -->
     <numeric name="payload_rating" data="2.0"/>
-    <numeric name="payload_radius" data="0.04"/>
   </custom>
 
   <default>

@@ -1,4 +1,4 @@
-"""The import rules of DESIGN.md, checked on the source: layers import only downward, no circles.
+"""The import rules of docs/design.md, checked on the source: layers import only downward, no circles.
 
 Every ``import`` and ``from ... import`` statement counts, including those inside functions (a
 lazy import is still a dependency, and a circle hidden in a function is still a circle).

@@ -165,7 +165,7 @@ def test_payload_changes_m_as_point_mass_plus_sphere(offset):
 
 
 def test_payload_point_mass_matches_nominal_model_formula():
-    """NominalModel.with_payload adds m (l1^2 + l2^2), m l2^2, m l1 l2 (PAPER.md)."""
+    """NominalModel.with_payload adds m (l1^2 + l2^2), m l2^2, m l1 l2 (docs/study.md, section 1)."""
     plant = Plant(load_scenario("paper"))
     nom = plant.arm_info().nominal
     l1, l2 = nom.link_lengths

@@ -1,34 +1,25 @@
 """Mutation testing of controllers/ and runner/results/metrics.py with mutmut 3 (CONTRIBUTING.md).
 
-    python benchmarks/mutation.py run [--max-children 2] [MUTANT ...]   # mutmut run on the staged copy
+    python benchmarks/mutation.py run [--max-children 2] [MUTANT ...]   # mutmut run, in the checkout
     python benchmarks/mutation.py results | show NAME | browse | ...    # any other mutmut command
     python benchmarks/mutation.py score [--json FILE]                   # killed / total per module
 
-Why a wrapper: mutmut names a mutant after its file's path (``controllers/iafc.py`` gives
-``controllers.iafc.x_...``), switches a mutant on only inside the module of that name, and makes the
-tests import its mutated copy by putting ``mutants/`` first on sys.path.  This checkout's folders become
-``tt3000.controllers``, ``tt3000.runner`` and ``tt3000.models`` only through setuptools' package-dir
-mapping (pyproject.toml), which no sys.path entry can express: run in the checkout, mutmut would mutate
-``controllers.iafc`` while the tests import the untouched ``tt3000.controllers.iafc`` through the
-editable install, and every mutant would "survive".  So this script stages the installed layout in
-``build/mutation/`` (``tt3000/`` with ``controllers/``, ``runner/``, ``models/`` inside it, ``tests/``,
-``pyproject.toml``) and runs mutmut there, where paths and module names agree; mutmut's own copy in
-``build/mutation/mutants/`` then shadows the editable install (a finder appended to sys.meta_path,
-after the path finder).  Files are copied with their modification times and only when changed, so
-mutmut's incremental re-runs work (unchanged functions keep their results; edited tests re-test the
-mutants they cover).
+``run`` and the other commands are ``mutmut ARGS`` in the checkout with MUJOCO_GL and RERUN_ANALYTICS
+set; ``mutmut run`` there does the same.  The checkout's ``tt3000/`` links its subpackages
+(``tt3000/controllers`` -> ``controllers/``, ...), so mutmut's paths ``tt3000/controllers/iafc.py`` and the
+import names ``tt3000.controllers.iafc`` agree, and its copy in ``build/mutants/`` (first on sys.path in its
+test runs) shadows the editable install, whose finder comes after the path finder.
 
 What is mutated, which tests run and the pytest options: ``[tool.mutmut]`` in pyproject.toml.
 ``score`` reads mutmut's results and prints, per module, killed / total (and apart, with the timeouts:
-a mutant that made the tests 4x slower was detected too) and every survivor, marked with its reason when ``benchmarks/mutation_equivalent.toml``
-lists it as equivalent.  Run on a shared machine as ``nice -n 19 python benchmarks/mutation.py run
---max-children 2``.
+a mutant that made the tests 4x slower was detected too) and every survivor, marked with its reason when
+``benchmarks/mutation_equivalent.toml`` lists it as equivalent.  Run on a shared machine as
+``nice -n 19 python benchmarks/mutation.py run --max-children 2``.
 """
 
 from __future__ import annotations
 
 import argparse
-import filecmp
 import json
 import os
 import shutil
@@ -38,63 +29,16 @@ import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-STAGE = ROOT / "build" / "mutation"
 EQUIVALENT = ROOT / "benchmarks" / "mutation_equivalent.toml"
-#: checkout path -> staged path (the installed package's layout, pyproject.toml's package-dir)
-LAYOUT = {
-    "tt3000": "tt3000",
-    "controllers": "tt3000/controllers",
-    "runner": "tt3000/runner",
-    "models": "tt3000/models",
-    "tests": "tests",
-    "pyproject.toml": "pyproject.toml",
-}
-SKIP = {"__pycache__", ".pytest_cache"}
-
-
-def _sync_file(src: Path, dst: Path) -> None:
-    if dst.is_file() and filecmp.cmp(src, dst, shallow=False):
-        if os.path.getmtime(dst) != os.path.getmtime(src):
-            shutil.copystat(src, dst)
-        return
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    shutil.copy2(src, dst)  # keeps the mtime: mutmut compares it with its mutated copy's
-
-
-def _sync_tree(src: Path, dst: Path, keep: set[Path]) -> None:
-    """Mirror src into dst (changed files only); the files written or kept are added to keep."""
-    if src.is_file():
-        _sync_file(src, dst)
-        keep.add(dst)
-        return
-    for path in sorted(src.rglob("*")):
-        rel = path.relative_to(src)
-        if any(part in SKIP or part.endswith(".egg-info") for part in rel.parts) or not path.is_file():
-            continue
-        _sync_file(path, dst / rel)
-        keep.add(dst / rel)
-
-
-def stage() -> Path:
-    """Build or refresh build/mutation/ (see the module docstring); returns its path."""
-    keep: set[Path] = set()
-    # tt3000/ first: the subpackages are staged inside it
-    for src, dst in LAYOUT.items():
-        _sync_tree(ROOT / src, STAGE / dst, keep)
-    # files deleted from the checkout leave the stage too (mutmut's own mutants/ is its business)
-    for path in sorted(STAGE.rglob("*"), reverse=True):
-        rel = path.relative_to(STAGE)
-        if rel.parts[0] == "mutants" or any(part in SKIP for part in rel.parts):
-            continue
-        if path.is_file() and path not in keep:
-            path.unlink()
-        elif path.is_dir() and not any(path.iterdir()):
-            path.rmdir()
-    return STAGE
 
 
 def _config() -> dict:
     return tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["mutmut"]
+
+
+def mutants_dir() -> Path:
+    """Where mutmut keeps its mutated copy and results ([tool.mutmut] mutants_dir)."""
+    return ROOT / _config().get("mutants_dir", "mutants")
 
 
 def _explained() -> tuple[dict[str, str], dict[str, str]]:
@@ -118,8 +62,9 @@ def score(json_path: str | None) -> int:
     patterns = _config().get("only_mutate", ["*"])
     equivalent, gaps = _explained()
     rows, survivors = [], []
-    for meta in sorted((STAGE / "mutants").rglob("*.py.meta")):
-        rel = meta.relative_to(STAGE / "mutants").as_posix()[: -len(".meta")]
+    mutants = mutants_dir()
+    for meta in sorted(mutants.rglob("*.py.meta")):
+        rel = meta.relative_to(mutants).as_posix()[: -len(".meta")]
         if not any(fnmatch.fnmatch(rel, p) for p in patterns):
             continue
         codes = json.loads(meta.read_text())["exit_code_by_key"]
@@ -176,9 +121,8 @@ def main(argv: list[str] | None = None) -> int:
     if mutmut is None:
         print("mutmut is not installed: pip install mutmut (3.x)", file=sys.stderr)
         return 2
-    stage()
     env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "disable"), RERUN_ANALYTICS="0")
-    return subprocess.run([mutmut, *argv], cwd=STAGE, env=env).returncode
+    return subprocess.run([mutmut, *argv], cwd=ROOT, env=env).returncode
 
 
 if __name__ == "__main__":

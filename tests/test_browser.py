@@ -136,7 +136,7 @@ def one_run(tmp_path_factory) -> Path:
     env = dict(os.environ, HOME=str(out.parent), RERUN_ANALYTICS="0", MUJOCO_GL="disable")
     r = subprocess.run([sys.executable, "-m", "tt3000", "run", "--controller", "pd", "--scenario", "paper",
                         "--set", "duration=1.0", "--out", str(out)], capture_output=True, text=True, env=env, timeout=120,
-                       cwd=out.parent)  # not the checkout, whose tt3000/ folder would shadow the installed package
+                       cwd=out.parent)
     assert r.returncode == 0, r.stderr
     return out
 

@@ -6,10 +6,10 @@ The public Python API (docs/api.md)::
     result = tt3000.run("slotine_li", "paper", overrides={"duration": 5.0})
     result.status, result.metrics["t1"]["rms_error_deg"], result.timeseries["q_t1"]
 
-The installed package maps the checkout's folders: ``tt3000.models`` (models/), ``tt3000.controllers``
-(controllers/: the plug-in contract and the built-in controllers) and ``tt3000.runner`` (runner/:
-everything that touches MuJoCo, rerun and the file system).  Names are imported on first use, so
-``import tt3000`` stays light.
+The subpackages are the checkout's folders, linked into this one: ``tt3000.models`` (models/),
+``tt3000.controllers`` (controllers/: the plug-in contract and the built-in controllers) and
+``tt3000.runner`` (runner/: everything that touches MuJoCo, rerun and the file system).  Names are
+imported on first use, so ``import tt3000`` stays light.
 
 Gymnasium: ``tt3000/ArmTracking-v0`` (docs/gym.md) is registered with Gymnasium when both are
 imported, in either order, without ``import tt3000`` importing Gymnasium (or numpy): at once if
@@ -20,19 +20,9 @@ from __future__ import annotations
 
 import importlib
 import sys
-from pathlib import Path
 from typing import Any
 
 __version__ = "0.2.0"
-
-# Imported from a checkout (its folder is on sys.path: `python -m tt3000` or a process started in
-# the checkout), this folder holds only the package root; the subpackages are its sibling folders
-# runner/, controllers/ and models/.  Searching the checkout root too finds them there, as the
-# installed package's mapping does, instead of failing with "No module named tt3000.runner".
-_checkout = Path(__file__).resolve().parent.parent
-if (_checkout / "pyproject.toml").is_file() and (_checkout / "runner" / "__init__.py").is_file():
-    if str(_checkout) not in __path__:  # noqa: F821 - a package's own __path__
-        __path__.append(str(_checkout))  # noqa: F821
 
 _EXPORTS = {
     "run": "tt3000.runner.execute.api",

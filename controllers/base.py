@@ -69,11 +69,23 @@ class ControllerError(RuntimeError):
     """
 
 
+def _frozen(x: Any) -> bool:
+    """x is a float64 vector nobody can write: read-only, and so is the array that owns its memory."""
+    if type(x) is not np.ndarray or x.dtype != np.float64 or x.ndim != 1 or x.flags.writeable:
+        return False
+    base = x.base
+    return base is None or (isinstance(base, np.ndarray) and not base.flags.writeable)
+
+
 def _readonly(x: Any, name: str, n: int | None = None) -> np.ndarray:
-    a = np.array(x, dtype=float, copy=True).reshape(-1)
+    """x as a read-only float (n,) array: x itself when it is one already (no one can change it), else a copy."""
+    if _frozen(x):
+        a = x
+    else:
+        a = np.array(x, dtype=float, copy=True).reshape(-1)
+        a.flags.writeable = False
     if n is not None and a.shape != (n,):
         raise ValueError(f"{name}: expected shape ({n},), got {a.shape}")
-    a.flags.writeable = False
     return a
 
 
@@ -81,7 +93,8 @@ def _readonly(x: Any, name: str, n: int | None = None) -> np.ndarray:
 class JointState:
     """Measured joint state, what a servo drive reports.
 
-    q: (n,) rad, joint positions.  qd: (n,) rad/s, joint velocities.  Read-only arrays.
+    q: (n,) rad, joint positions.  qd: (n,) rad/s, joint velocities.  Read-only arrays: a read-only
+    float64 vector (whose memory is read-only too) is kept as given, anything else is copied.
     """
 
     q: np.ndarray
@@ -92,20 +105,13 @@ class JointState:
         object.__setattr__(self, "q", q)
         object.__setattr__(self, "qd", _readonly(self.qd, "JointState.qd", q.size))
 
-    @classmethod
-    def _trusted(cls, q: np.ndarray, qd: np.ndarray) -> JointState:
-        """Runner's fast path: q, qd already read-only float (n,) arrays owned by this state."""
-        obj = object.__new__(cls)
-        object.__setattr__(obj, "q", q)
-        object.__setattr__(obj, "qd", qd)
-        return obj
-
 
 @dataclass(frozen=True, slots=True)
 class Reference:
     """Desired trajectory at one instant.
 
-    q_m: (n,) rad.  qd_m: (n,) rad/s.  qdd_m: (n,) rad/s^2.  Read-only arrays.
+    q_m: (n,) rad.  qd_m: (n,) rad/s.  qdd_m: (n,) rad/s^2.  Read-only arrays, kept or copied as in
+    :class:`JointState`.
     """
 
     q_m: np.ndarray
@@ -117,15 +123,6 @@ class Reference:
         object.__setattr__(self, "q_m", q)
         object.__setattr__(self, "qd_m", _readonly(self.qd_m, "Reference.qd_m", q.size))
         object.__setattr__(self, "qdd_m", _readonly(self.qdd_m, "Reference.qdd_m", q.size))
-
-    @classmethod
-    def _trusted(cls, q_m: np.ndarray, qd_m: np.ndarray, qdd_m: np.ndarray) -> Reference:
-        """Runner's fast path: read-only float (n,) arrays."""
-        obj = object.__new__(cls)
-        object.__setattr__(obj, "q_m", q_m)
-        object.__setattr__(obj, "qd_m", qd_m)
-        object.__setattr__(obj, "qdd_m", qdd_m)
-        return obj
 
 
 @dataclass(frozen=True)

@@ -69,13 +69,28 @@ def test_reference_holds_each_array_read_only():
     assert not (ref.q_m.flags.writeable or ref.qd_m.flags.writeable or ref.qdd_m.flags.writeable)
 
 
-def test_trusted_constructors_keep_the_given_arrays():
+def test_read_only_vectors_are_kept_and_anything_else_is_copied():
+    """The runner's arrays (read-only float64 vectors, owner read-only too) are used as given, so a state costs
+    no copy; a writable array, a read-only view of a writable one, or another dtype is copied first, so
+    the caller's later writes cannot reach the state."""
     q, qd = np.array([1.0, 2.0]), np.array([3.0, 4.0])
-    st = JointState._trusted(q, qd)
+    q.flags.writeable = qd.flags.writeable = False
+    st = JointState(q, qd)
     assert st.q is q and st.qd is qd
-    a, b, c = np.zeros(2), np.ones(2), np.full(2, 2.0)
-    ref = Reference._trusted(a, b, c)
-    assert ref.q_m is a and ref.qd_m is b and ref.qdd_m is c
+    rows = np.array([[0.0, 1.0], [2.0, 3.0], [4.0, 5.0]])
+    rows.flags.writeable = False
+    ref = Reference(rows[0], rows[1], rows[2])
+    assert np.shares_memory(ref.q_m, rows) and np.shares_memory(ref.qdd_m, rows)
+    owner = np.array([5.0, 6.0])
+    view = owner[:]
+    view.flags.writeable = False
+    for given in (np.array([5.0, 6.0]), view, np.array([5, 6]), np.array([5.0, 6.0], dtype=np.float32)):
+        st = JointState(given, [0.0, 0.0])
+        assert st.q is not given and not np.shares_memory(st.q, owner) and not st.q.flags.writeable
+    owner[0] = -1.0
+    np.testing.assert_array_equal(JointState(view, [0.0, 0.0]).q, [-1.0, 6.0])  # copied when built
+    with pytest.raises(ValueError, match=r"JointState.qd: expected shape \(2,\), got \(3,\)"):
+        JointState(q, np.zeros(3))
 
 
 # -- friction --------------------------------------------------------------------------------------

@@ -11,14 +11,19 @@ import argparse
 import os
 import re
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any, NoReturn
 
-# MuJoCo probes OpenGL in a subprocess at import; nothing here renders.
-os.environ.setdefault("MUJOCO_GL", "disable")
-
-from tt3000.runner.config.errors import InputError  # noqa: E402
+from tt3000.runner.config.errors import InputError
 
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+#: The command's process settings, set by :func:`main` for its duration where the caller has not set them
+#: (importing this module changes nothing).  MuJoCo probes OpenGL in a subprocess at import unless told
+#: otherwise, and nothing here renders.  Runs are process-parallel and their linear algebra is 2 x 2: a BLAS
+#: thread pool per process (numpy starts it at import, which main precedes) would only oversubscribe the cores.
+COMMAND_ENV = {"MUJOCO_GL": "disable", "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 _NUMBER = re.compile(r"^-\d+$|^-\d*\.\d+$|^-\d+(\.\d*)?[eE][-+]?\d+$")
 
@@ -29,46 +34,92 @@ def _did_you_mean(word: str, choices: Any) -> str:
     return did_you_mean(word, [str(c) for c in choices])
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse with ``tt3000: error: ...`` (exit 2) and "did you mean" for commands, choices and flags."""
+class _Choice:
+    """``type=`` of an argument with ``choices``: the value, or "invalid choice ...; did you mean ...?".
 
-    _tokens: list[str]
+    argparse converts a value with ``type`` before it checks ``choices``, so this message is the one shown
+    (as ``argument FLAG: ...``); ``choices`` stays on the argument for the help text and completion.
+    """
+
+    def __init__(self, choices: Any, convert: Any = None) -> None:
+        self.choices = list(choices)
+        self.convert = convert
+        self.__name__ = getattr(convert, "__name__", "choice")  # argparse names a failed type in its message
+
+    def __call__(self, text: str) -> Any:
+        value = self.convert(text) if self.convert is not None else text
+        if value not in self.choices:
+            names = [str(c) for c in self.choices]
+            raise argparse.ArgumentTypeError(
+                f"invalid choice {text!r}{_did_you_mean(text, names)} (choose from {', '.join(names)})")
+        return value
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with ``tt3000: error: ...`` (exit 2) and "did you mean" for commands, choices and flags.
+
+    Public argparse only: the parser records the flags and the command set it is given (``add_argument``,
+    ``add_subparsers``), checks the command word before parsing, and gives each argument with ``choices`` a
+    checking ``type``.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        self._flags: list[str] = []
+        self._commands: Any = None  # the action add_subparsers returned
+        self._tokens: list[str] = []
+        super().__init__(*args, **kwargs)
+
+    def add_argument(self, *args: Any, **kwargs: Any) -> argparse.Action:
+        if kwargs.get("choices") is not None and kwargs.get("action") in (None, "store", "append"):
+            kwargs["type"] = _Choice(kwargs["choices"], kwargs.get("type"))
+        action = super().add_argument(*args, **kwargs)
+        self._flags += [a for a in args if isinstance(a, str) and a.startswith("-")]
+        return action
+
+    def add_subparsers(self, **kwargs: Any) -> Any:
+        self._commands = super().add_subparsers(**kwargs)
+        return self._commands
 
     def parse_known_args(self, args: Any = None, namespace: Any = None) -> Any:
         self._tokens = list(sys.argv[1:] if args is None else args)
+        if self._commands is not None:
+            self._check_command()
         ns, extras = super().parse_known_args(args, namespace)
-        if extras and not self._has_commands():
+        if extras and self._commands is None:
             # a subcommand's leftovers: report them here, where the flags they resemble are known
             self.error(f"unrecognized arguments: {' '.join(extras)}")
         return ns, extras
 
-    def _has_commands(self) -> bool:
-        return any(isinstance(a, argparse._SubParsersAction) for a in self._actions)
-
-    def _check_value(self, action: argparse.Action, value: Any) -> None:
-        if action.choices is not None and value not in action.choices:
-            names = [str(c) for c in action.choices]
-            hint = _did_you_mean(value, names)
-            if isinstance(action, argparse._SubParsersAction):
-                raise argparse.ArgumentError(None, f"unknown command {value!r}" + (
+    def _check_command(self) -> None:
+        """The first word that is not a flag is the command (this parser's own flags take no value)."""
+        for tok in self._tokens:
+            if tok == "--":
+                return
+            if tok.startswith("-") and tok != "-":
+                if tok in ("-h", "--help"):
+                    return  # help is printed whatever follows
+                continue
+            names = [str(c) for c in self._commands.choices]
+            if tok not in names:
+                hint = _did_you_mean(tok, names)
+                self.print_usage(sys.stderr)
+                raise InputError(f"unknown command {tok!r}" + (
                     hint or f"; the commands: {', '.join(names)} (tt3000 --help)"))
-            flag = "/".join(action.option_strings) or action.metavar or action.dest
-            raise argparse.ArgumentError(None, f"{flag}: invalid choice {value!r}{hint} (choose from {', '.join(names)})")
-        super()._check_value(action, value)
+            return
 
     def _unknown_flags(self) -> list[str]:
         """The tokens given to this parser that look like flags it does not have."""
-        longs = [o for o in self._option_string_actions if o.startswith("--")]
+        longs = [o for o in self._flags if o.startswith("--")]
         out = []
-        for tok in getattr(self, "_tokens", []):
+        for tok in self._tokens:
             if tok == "--":
                 break
             if not tok.startswith("-") or tok == "-" or _NUMBER.match(tok):
-                if self._has_commands():
+                if self._commands is not None:
                     break  # the command: what follows is its business
                 continue
             name = tok.split("=", 1)[0]
-            if name in self._option_string_actions:
+            if name in self._flags:
                 continue
             if self.allow_abbrev and name.startswith("--") and sum(o.startswith(name) for o in longs) == 1:
                 continue
@@ -79,21 +130,38 @@ class _Parser(argparse.ArgumentParser):
         unknown = self._unknown_flags()
         if unknown:  # the likeliest cause of whatever argparse says (e.g. a required flag mistyped)
             command = self.prog  # "tt3000" or "tt3000 run"
-            flags = [o for o in self._option_string_actions if o.startswith("--")]
-            hint = _did_you_mean(unknown[0], flags) or f"; {command} --help lists the options"
-            message = f"unrecognized argument {unknown[0]!r} for {command}{hint}"
+            hint = _did_you_mean(unknown[0], [o for o in self._flags if o.startswith("--")])
+            message = f"unrecognized argument {unknown[0]!r} for {command}" + (hint or f"; {command} --help lists the options")
         elif message.startswith("the following arguments are required: COMMAND"):
             message = "no command given; try tt3000 --help"
+        else:  # a _Choice's message: "FLAG: invalid choice ..." (argparse prefixes "argument ")
+            message = re.sub(r"^argument (\S+): invalid choice ", r"\1: invalid choice ", message)
         self.print_usage(sys.stderr)
         raise InputError(message)
 
 
-class _Version(argparse._VersionAction):
+class _Version(argparse.Action):
     """``--version``: tt3000-bench and the versions of the libraries its results depend on (no import of them)."""
+
+    def __init__(self, option_strings: list[str], dest: str = argparse.SUPPRESS, default: Any = argparse.SUPPRESS,
+                 help: str | None = None) -> None:
+        super().__init__(option_strings=option_strings, dest=dest, default=default, nargs=0, help=help)
 
     def __call__(self, parser: argparse.ArgumentParser, namespace: Any, values: Any, option_string: Any = None) -> None:
         print(version_text())
         parser.exit()
+
+
+@contextmanager
+def command_env() -> Iterator[None]:
+    """:data:`COMMAND_ENV` in ``os.environ`` where unset, for the duration of a command; put back after."""
+    added = {k: v for k, v in COMMAND_ENV.items() if k not in os.environ}
+    os.environ.update(added)
+    try:
+        yield
+    finally:
+        for k in added:
+            os.environ.pop(k, None)
 
 
 def version_text() -> str:
@@ -132,7 +200,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "  tt3000 run --controller pd --scenario paper --out runs/pd\n"
                        "  tt3000 COMMAND --help                     # each command's options and examples",
                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--version", action=_Version, version="", help="print the versions of tt3000-bench, mujoco and rerun-sdk")
+    p.add_argument("--version", action=_Version, help="print the versions of tt3000-bench, mujoco and rerun-sdk")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
     for module in (run, list_, reproduce, replay, sweep, tune, leaderboard, new_controller, completion):
         module.register(sub)
@@ -141,8 +209,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    with command_env():
+        return _main(argv)
+
+
+def _main(argv: list[str] | None) -> int:
     try:
+        parser = build_parser()
         args = parser.parse_args(argv)
         return int(args.func(args))
     except InputError as exc:

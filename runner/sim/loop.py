@@ -146,7 +146,7 @@ class Session:
         self.sensor.measure(q, qd)
         q.flags.writeable = False
         qd.flags.writeable = False
-        return t, JointState._trusted(q, qd), Reference._trusted(self.ref_q[row], self.ref_qd[row], self.ref_qdd[row])
+        return t, JointState(q, qd), Reference(self.ref_q[row], self.ref_qd[row], self.ref_qdd[row])  # kept, not copied
 
     def torque(self, out: Any) -> np.ndarray:
         """A controller's output as (2,) real finite N m; Stop("failed") naming the controller otherwise."""

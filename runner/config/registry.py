@@ -321,3 +321,34 @@ def instantiate(spec: str, params: dict[str, Any] | None = None) -> tuple[Any, s
         raise RegistryError(
             f"controller {spec!r} ({origin}): its constructor raised {type(exc).__name__}: {exc}"
         ) from None
+
+
+def controller_instance(controller: Any, params: dict[str, Any] | None = None) -> tuple[Any, str, str]:
+    """A constructed controller from what a caller gives: (instance, spec, origin); RegistryError otherwise.
+
+    controller: a registered name or spec string (``pd``, ``module:Class``, ``path/file.py:Class``),
+    a controller class (constructed with ``params``) or a controller instance (``params`` must be
+    empty: it is already constructed).  spec is the string, or the class's ``name`` (its qualified name
+    when it has none); origin says where the class came from.  The run (execute/) and the Gymnasium policy
+    (envs/) resolve controllers here.
+    """
+    params = dict(params or {})
+    if isinstance(controller, str):
+        instance, origin = instantiate(controller, params)
+        return instance, controller, origin
+    cls = controller if isinstance(controller, type) else type(controller)
+    missing = [m for m in REQUIRED_METHODS if not callable(getattr(cls, m, None))]
+    if missing:
+        raise RegistryError(f"controller {cls.__qualname__}: missing method(s) {', '.join(missing)} "
+                            "(see tt3000.controllers.base)")
+    spec = getattr(cls, "name", "") or cls.__qualname__
+    origin = f"{cls.__module__}.{cls.__qualname__}"
+    if not isinstance(controller, type):
+        if params:
+            raise RegistryError(f"controller {spec!r} is an instance: give its parameters to its constructor, "
+                                "not params=")
+        return controller, spec, origin
+    try:
+        return controller(**params), spec, origin
+    except (TypeError, ValueError) as exc:  # ConfigError is a ValueError
+        raise RegistryError(f"controller {spec!r}: {exc}") from None

@@ -16,8 +16,8 @@ import numpy as np
 
 from tt3000.controllers.base import ArmInfo, ConfigError, JointState, Reference
 from tt3000.controllers.policy import OBSERVATION_LABELS
-from tt3000.runner.config.errors import InputError, RegistryError
-from tt3000.runner.config.registry import REQUIRED_METHODS, instantiate
+from tt3000.runner.config.errors import InputError
+from tt3000.runner.config.registry import controller_instance
 
 N_OBS = len(OBSERVATION_LABELS)
 
@@ -46,28 +46,7 @@ class ControllerPolicy:
 
     def __init__(self, controller: Any, env: Any, /, **params: Any) -> None:
         arm, self._env = _arm_of(env)
-        if isinstance(controller, str):
-            try:
-                instance, _origin = instantiate(controller, params)
-            except ConfigError as exc:
-                raise RegistryError(str(exc)) from None
-            name = controller
-        else:
-            cls = controller if isinstance(controller, type) else type(controller)
-            missing = [m for m in REQUIRED_METHODS if not callable(getattr(cls, m, None))]
-            if missing:
-                raise RegistryError(f"controller {cls.__qualname__}: missing method(s) {', '.join(missing)} "
-                                    "(see tt3000.controllers.base)")
-            name = getattr(cls, "name", "") or cls.__qualname__
-            if isinstance(controller, type):
-                try:
-                    instance = controller(**params)
-                except (ConfigError, TypeError, ValueError) as exc:
-                    raise RegistryError(f"controller {name!r}: {exc}") from None
-            elif params:
-                raise RegistryError(f"controller {name!r} is an instance: give its parameters to its constructor")
-            else:
-                instance = controller
+        instance, name, _origin = controller_instance(controller, params)
         try:
             instance.configure(arm)
         except (ConfigError, ValueError) as exc:

@@ -15,9 +15,9 @@ from pathlib import Path
 from typing import Any
 
 from tt3000.controllers.base import ConfigError
-from tt3000.runner.config.errors import InputError, RegistryError
+from tt3000.runner.config.errors import InputError
 from tt3000.runner.config.files import jsonable, write_json
-from tt3000.runner.config.registry import instantiate
+from tt3000.runner.config.registry import controller_instance
 from tt3000.runner.config.scenario import Scenario
 from tt3000.runner.results.metrics import run_metrics
 from tt3000.runner.results.timeseries import write_timeseries
@@ -72,30 +72,7 @@ def prepare(controller: Any, params: dict[str, Any] | None, scenario: Scenario) 
     empty: it is already constructed).
     """
     params = dict(params or {})
-    if isinstance(controller, str):
-        spec = controller
-        try:
-            instance, origin = instantiate(spec, params)
-        except ConfigError as exc:
-            raise RegistryError(str(exc)) from None
-    else:
-        cls = controller if isinstance(controller, type) else type(controller)
-        missing = [m for m in ("configure", "reset", "update", "telemetry") if not callable(getattr(cls, m, None))]
-        if missing:
-            raise RegistryError(f"controller {cls.__qualname__}: missing method(s) {', '.join(missing)} "
-                                "(see tt3000.controllers.base)")
-        spec = getattr(cls, "name", "") or cls.__qualname__
-        origin = f"{cls.__module__}.{cls.__qualname__}"
-        if isinstance(controller, type):
-            try:
-                instance = controller(**params)
-            except (ConfigError, TypeError, ValueError) as exc:
-                raise RegistryError(f"controller {spec!r}: {exc}") from None
-        else:
-            if params:
-                raise RegistryError(f"controller {spec!r} is an instance: give its parameters to its constructor, "
-                                    "not params=")
-            instance = controller
+    instance, spec, origin = controller_instance(controller, params)
     plant = Plant(scenario)
     fault = None
     try:

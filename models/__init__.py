@@ -3,6 +3,7 @@
 ``MODEL_PATH`` is the MJCF file, found from an installed package as well as from a checkout.
 ``EQ42`` holds eq. 4.2's lumped inertial parameters (kg m^2) and ``EQ42_FRICTION`` its friction table,
 per joint (f_v-, f_v+ in N m s/rad; f_c-, f_c+ in N m): the designer's nominal knowledge.
+:func:`joint_ranges` and :func:`custom_numeric` read the MJCF without MuJoCo.
 """
 
 from __future__ import annotations
@@ -55,3 +56,13 @@ def joint_ranges() -> tuple[tuple[float, ...], tuple[float, ...]]:
             lo, hi = (float(v) for v in text.split())
             by_name[name] = (math.radians(lo), math.radians(hi)) if degrees else (lo, hi)
     return tuple(by_name[j][0] for j in JOINTS), tuple(by_name[j][1] for j in JOINTS)
+
+
+@functools.cache
+def custom_numeric(name: str) -> tuple[float, ...]:
+    """The values of the MJCF's ``<custom><numeric name=NAME data=...>``, read without MuJoCo (e.g.
+    ``link_lengths``, ``payload_rating``); ValueError if the file has no such numeric."""
+    for num in ET.parse(MODEL_PATH).getroot().iter("numeric"):
+        if num.get("name") == name:
+            return tuple(float(v) for v in num.get("data", "").split())
+    raise ValueError(f"{MODEL_PATH}: custom numeric '{name}' is missing")

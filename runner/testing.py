@@ -49,9 +49,9 @@ from typing import Any
 
 import numpy as np
 
-from tt3000 import models
-from tt3000.controllers.base import ArmInfo, ConfigError, FrictionLaw, JointState, NominalModel, Param, Reference
+from tt3000.controllers.base import ArmInfo, ConfigError, JointState, Param, Reference
 from tt3000.runner.config import registry
+from tt3000.runner.config.arm import designer_arm
 
 __all__ = [
     "CONTROL_DTS",
@@ -69,11 +69,6 @@ FORBIDDEN_MODULES = ("mujoco", "rerun")
 #: The keyword used to check that unknown parameters are rejected.
 UNKNOWN_PARAM = "tt3000_no_such_parameter"
 
-#: The arm as a designer knows it (the values of models/tt3000.xml; tests compare with tt3000.runner.sim.plant).
-LINK_LENGTHS = (0.35, 0.30)  # m
-Q_RANGE_DEG = ((-150.0, 150.0), (-145.0, 145.0))  # deg
-QD_MAX = 2.0 * math.pi  # rad/s
-PAYLOAD_RATING = 2.0  # kg
 #: The runner's limit on one update: this many control periods, and at least MIN_UPDATE_LIMIT s.
 UPDATE_LIMIT_PERIODS = 1000.0
 MIN_UPDATE_LIMIT = 1.0
@@ -86,28 +81,11 @@ def nominal_arm_info(control_dt: float = 0.001, torque_limit: float | tuple[floa
     """The ArmInfo the runner gives a controller, built without MuJoCo.
 
     control_dt: s, the control period.  torque_limit: N m, one value or one per joint (inf: none).
-    The nominal model is eq. 4.2 as printed (a4 = a2) with its identified friction table, as in
-    ``runner.plant.Plant.arm_info()``.
+    The nominal model is eq. 4.2 as printed (a4 = a2) with its identified friction table; the link
+    lengths, joint ranges and rated payload are the MJCF's: ``tt3000.runner.config.arm.designer_arm``,
+    which the plant uses too.
     """
-    fr = np.array([models.EQ42_FRICTION[j] for j in models.JOINTS], dtype=float)
-    nominal = NominalModel(
-        a1=models.EQ42["a1"],
-        a2=models.EQ42["a2"],
-        a3=models.EQ42["a3"],
-        a4=models.EQ42["a2"],
-        friction=FrictionLaw(fr[:, 0], fr[:, 1], fr[:, 2], fr[:, 3]),
-        link_lengths=LINK_LENGTHS,
-    )
-    n = len(models.JOINTS)
-    return ArmInfo(
-        joint_names=tuple(models.JOINTS),
-        control_dt=float(control_dt),
-        torque_limit=np.broadcast_to(np.asarray(torque_limit, dtype=float), (n,)).copy(),
-        q_range=np.radians(np.array(Q_RANGE_DEG, dtype=float)),
-        qd_max=np.full(n, QD_MAX),
-        nominal=nominal,
-        payload_rating=PAYLOAD_RATING,
-    )
+    return designer_arm(control_dt, torque_limit)
 
 
 @dataclass

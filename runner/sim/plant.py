@@ -17,6 +17,7 @@ import numpy as np
 
 from tt3000 import models
 from tt3000.controllers.base import ArmInfo, FrictionLaw, NominalModel
+from tt3000.runner.config import arm as designer
 from tt3000.runner.config.scenario import Scenario
 
 JOINTS = models.JOINTS
@@ -45,19 +46,9 @@ def model_friction(m: mujoco.MjModel) -> FrictionLaw:
     return FrictionLaw(rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3])
 
 
-def nominal_model(m: mujoco.MjModel | None = None) -> NominalModel:
+def nominal_model() -> NominalModel:
     """The designer's knowledge: eq. 4.2 with its identified friction and the arm's link lengths."""
-    m = load_model() if m is None else m
-    fr = np.array([models.EQ42_FRICTION[j] for j in JOINTS])
-    l1, l2 = _numeric(m, "link_lengths")
-    return NominalModel(
-        a1=models.EQ42["a1"],
-        a2=models.EQ42["a2"],
-        a3=models.EQ42["a3"],
-        a4=models.EQ42["a2"],
-        friction=FrictionLaw(fr[:, 0], fr[:, 1], fr[:, 2], fr[:, 3]),
-        link_lengths=(float(l1), float(l2)),
-    )
+    return designer.nominal_model()
 
 
 class Plant:
@@ -204,16 +195,7 @@ class Plant:
     def arm_info(self) -> ArmInfo:
         """What a designer knows: joints, rates, limits, ranges and the nominal (eq. 4.2) model."""
         m, sc = self.model, self.scenario
-        rating = float(_numeric(m, "payload_rating")[0])
-        return ArmInfo(
-            joint_names=JOINTS,
-            control_dt=sc.control_dt,
-            torque_limit=np.array(sc.limits.torque, dtype=float),
-            q_range=np.array([m.jnt_range[j] for j in self.joint_ids], dtype=float),
-            qd_max=np.full(len(JOINTS), 2.0 * math.pi),
-            nominal=nominal_model(m),
-            payload_rating=rating,
-        )
+        return designer.designer_arm(sc.control_dt, sc.limits.torque, [m.jnt_range[j] for j in self.joint_ids])
 
     # -- truth, for tests and reports (never given to controllers) ------------------------------
 

@@ -28,6 +28,8 @@ N_JOINTS = len(models.JOINTS)
 SUITE_VERSION = "1.0"
 INTEGRATORS = ("Euler", "implicit", "implicitfast", "RK4")
 REFERENCE_KINDS = ("cosine", "hold")
+ENCODER_SIDES = ("link", "motor")
+VELOCITY_SOURCES = ("true", "difference")
 #: Most control periods one run may have (the logged arrays are held in memory).
 MAX_CONTROL_PERIODS = 2_000_000
 #: Most payload schedule entries.
@@ -50,6 +52,9 @@ class Key:
     number for all), "vec3" (x, y, z) or "schedule" (a list of [time s, mass kg] pairs).
     low, high: the closed range of every number of the key (None: no bound on that side);
     ``open_low``: the low bound itself is excluded.  ``inf_ok``: +inf is allowed (means "off").
+    ``omit_default``: the key is left out of ``Scenario.data`` while it has its default (the keys of
+    the plant's unmodelled effects, added with suite 2.0: a scenario that does not use them keeps the
+    config.json, run identity and derived seeds it had before they existed).
     """
 
     section: str
@@ -64,6 +69,7 @@ class Key:
     inf_ok: bool = False
     choices: tuple[str, ...] = ()
     max_len: int = 0
+    omit_default: bool = False
 
     @property
     def dotted(self) -> str:
@@ -135,6 +141,23 @@ SCHEMA: tuple[Key, ...] = (
        high=10.0, open_low=True),
     _K("plant", "armature_scale", "float", 1.0, "", "multiplies the true rotor inertias", low=0.0, high=10.0,
        open_low=True),
+    # The plant's unmodelled effects (docs/plant.md): every default is off, and a key at its default is
+    # left out of Scenario.data.
+    _K("sensing", "encoder_cpr", "int", 0, "counts/rev", "encoder counts per revolution of the shaft it reads "
+       "(sensing.encoder_side); the angle is measured as floor(angle / quantum) x quantum, quantum = 2 pi / cpr on "
+       "the link, 2 pi / (cpr x drive.gear_ratio) on the motor; 0 = off (the exact angle)", low=0, high=2**40,
+       omit_default=True),
+    _K("sensing", "encoder_side", "choice", "link", "", "where the encoder sits: link (after the gear) or motor "
+       "(before it; reads the motor's angle, with [elasticity] the rotor's own)", choices=ENCODER_SIDES,
+       omit_default=True),
+    _K("sensing", "velocity", "choice", "true", "", "the measured qd: true, or difference (as a drive does: the "
+       "backward difference of the measured angle over control_dt, through a first-order low-pass)",
+       choices=VELOCITY_SOURCES, omit_default=True),
+    _K("sensing", "velocity_filter_hz", "float", math.inf, "Hz", "corner frequency of the differenced velocity's "
+       "first-order low-pass (inf = no filter)", low=0.0, high=1e6, open_low=True, inf_ok=True, omit_default=True),
+    _K("drive", "gear_ratio", "float", 100.0, "", "motor revolutions per joint revolution (assumption: a harmonic "
+       "drive of ratio 100); scales a motor-side encoder's counts and the torque ripple's period",
+       low=1.0, high=1e4, omit_default=True),
 )
 SECTIONS = tuple(dict.fromkeys(k.section for k in SCHEMA if k.section))
 _BY_DOTTED = {k.dotted: k for k in SCHEMA}
@@ -188,6 +211,23 @@ class LimitsConfig:
 
 
 @dataclass(frozen=True)
+class SensingConfig:
+    """The encoder (counts per revolution, link or motor side) and the source of the measured qd."""
+
+    encoder_cpr: int
+    encoder_side: str
+    velocity: str
+    velocity_filter_hz: float
+
+
+@dataclass(frozen=True)
+class DriveConfig:
+    """The drive between command and joint: gear ratio."""
+
+    gear_ratio: float
+
+
+@dataclass(frozen=True)
 class PlantConfig:
     """Scale factors of the plant's true friction and inertia (model mismatch)."""
 
@@ -199,7 +239,8 @@ class PlantConfig:
 
 
 _SECTION_TYPES = {"reference": ReferenceConfig, "disturbance": DisturbanceConfig, "payload": PayloadConfig,
-                  "noise": NoiseConfig, "limits": LimitsConfig, "plant": PlantConfig}
+                  "noise": NoiseConfig, "limits": LimitsConfig, "plant": PlantConfig, "sensing": SensingConfig,
+                  "drive": DriveConfig}
 
 
 def _frozen(v: Any) -> Any:
@@ -227,16 +268,24 @@ class Scenario:
     noise: NoiseConfig
     limits: LimitsConfig
     plant: PlantConfig
+    sensing: SensingConfig
+    drive: DriveConfig
     source: str = "<dict>"
 
     @property
     def data(self) -> dict[str, Any]:
-        """The resolved scenario as a plain dict (lists, floats): JSON-ready, and what identities hash."""
+        """The resolved scenario as a plain dict (lists, floats): JSON-ready, and what identities hash.
+
+        Keys marked ``omit_default`` are left out while they have their default (and so is a section
+        left empty): from_dict restores them.
+        """
         out: dict[str, Any] = {}
         for k in SCHEMA:
             section = getattr(self, k.section) if k.section else self
             v = copy.deepcopy(getattr(section, k.name))
             v = [list(r) for r in v] if k.kind == "schedule" else (list(v) if isinstance(v, tuple) else v)
+            if k.omit_default and v == k.default:
+                continue
             (out.setdefault(k.section, {}) if k.section else out)[k.name] = v
         return out
 

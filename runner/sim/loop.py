@@ -85,7 +85,8 @@ class Session:
         self.tau_app_log, self.taud_log, self.mass_log = a["tau_applied"], a["tau_d"], a["payload_mass"]
         self.tel_log = log.telemetry
         self._tel_shapes: dict[str, tuple[int, ...]] = {}
-        self.sensor = Sensor(scenario.noise, np.random.default_rng(scenario.seed))
+        self.sensor = Sensor(scenario.noise, np.random.default_rng(scenario.seed), scenario.sensing, scenario.drive,
+                             self.control_dt)
         self.actuator = Actuator(scenario.limits)
         self.switches = plant.payload_switches()
         self.n_steps = n_ctrl * self.spc
@@ -101,6 +102,7 @@ class Session:
         """The plant at the scenario's initial state, the drive's delay line empty, no rows."""
         self.plant.reset()
         self.actuator.reset()
+        self.sensor.reset()
         self.plant.data.ctrl[:] = 0.0
         self.row = self.step = self._next_switch = 0
         self.log.state[ROWS] = 0

@@ -158,6 +158,16 @@ SCHEMA: tuple[Key, ...] = (
     _K("drive", "gear_ratio", "float", 100.0, "", "motor revolutions per joint revolution (assumption: a harmonic "
        "drive of ratio 100); scales a motor-side encoder's counts and the torque ripple's period",
        low=1.0, high=1e4, omit_default=True),
+    _K("drive", "current_bandwidth_hz", "float", math.inf, "Hz", "the current (torque) loop as a first-order lag "
+       "d tau / dt = 2 pi f (u - tau) on the saturated command u, exact between samples (inf = off: tau = u)",
+       low=0.0, high=1e6, open_low=True, inf_ok=True, omit_default=True),
+    _K("drive", "ripple_fraction", "float", 0.0, "", "torque ripple as a fraction of the torque: tau (1 + r sin(p N "
+       "theta)), theta the motor's angle on the joint scale, N = gear_ratio, p = ripple_per_rev", low=0.0, high=0.5,
+       omit_default=True),
+    _K("drive", "ripple_nm", "vec", [0.0, 0.0], "N m", "torque ripple independent of the torque (cogging, on the "
+       "joint side): + A sin(p N theta)", low=0.0, high=100.0, omit_default=True),
+    _K("drive", "ripple_per_rev", "int", 2, "1/rev", "ripple periods per motor revolution (default: a harmonic "
+       "drive's two per wave-generator revolution)", low=1, high=1000, omit_default=True),
 )
 SECTIONS = tuple(dict.fromkeys(k.section for k in SCHEMA if k.section))
 _BY_DOTTED = {k.dotted: k for k in SCHEMA}
@@ -222,9 +232,13 @@ class SensingConfig:
 
 @dataclass(frozen=True)
 class DriveConfig:
-    """The drive between command and joint: gear ratio."""
+    """The drive between command and joint: gear ratio, current-loop lag, torque ripple."""
 
     gear_ratio: float
+    current_bandwidth_hz: float
+    ripple_fraction: float
+    ripple_nm: tuple[float, ...]
+    ripple_per_rev: int
 
 
 @dataclass(frozen=True)

@@ -47,6 +47,28 @@ def differenced_velocity(q: np.ndarray, q_prev: np.ndarray, v_prev: np.ndarray, 
     return v_prev + alpha * ((q - q_prev) / dt - v_prev)
 
 
+def lag_torque(tau0: np.ndarray, u: np.ndarray, omega: float, s: float | np.ndarray) -> np.ndarray:
+    """The current loop's torque s seconds into a held command u, from tau0: u + (tau0 - u) exp(-omega s).
+
+    The exact solution of d tau / dt = omega (u - tau) for a held u; omega = 2 pi x bandwidth (rad/s),
+    inf for no lag (the torque is u).
+    """
+    if math.isinf(omega):
+        return u
+    return u + (tau0 - u) * np.exp(-omega * s)
+
+
+def ripple_torque(tau: np.ndarray, theta: np.ndarray, fraction: float, amplitude: np.ndarray,
+                  periods: float) -> np.ndarray:
+    """The drive's torque with ripple: tau (1 + fraction sin(periods theta)) + amplitude sin(periods theta).
+
+    theta: the motor's angle on the joint scale (rad); periods = ripple periods per motor revolution
+    times the gear ratio (ripple periods per joint revolution).
+    """
+    s = np.sin(periods * theta)
+    return tau * (1.0 + fraction * s) + amplitude * s
+
+
 class Sensor:
     """The measurement chain of q and qd, in this order (docs/plant.md):
 

@@ -2,7 +2,8 @@
 
 :class:`Session` is one run of a scenario on a plant: ``observe`` samples the joint state (and
 detects divergence), ``act`` checks a torque, logs the row and applies it through the drive
-(delay, saturation) as ``d.ctrl``, which MuJoCo holds until the next sample (zero-order hold).
+(delay, saturation, then ``Plant.command``: ``d.ctrl``, which MuJoCo holds until the next sample
+(zero-order hold), or the input of the drive's current loop when the scenario has one).
 :func:`simulate` drives a session from ``mjcb_control`` (the controller runs inside the simulation,
 on the first callback of every control period) and steps each payload segment with one
 ``mj_step(m, d, nstep)``; the Gymnasium environment drives the same session from its ``step``.
@@ -178,9 +179,7 @@ class Session:
         u0, u1 = self.actuator.apply(float(tau[0]), float(tau[1]))
         self.tau_app_log[row, 0] = u0
         self.tau_app_log[row, 1] = u1
-        ctrl = self.plant.data.ctrl
-        ctrl[0] = u0
-        ctrl[1] = u1
+        self.plant.command(u0, u1)
         self.row = row + 1
 
     def commit(self, row: int, tel: Any) -> None:

@@ -18,6 +18,7 @@ import numpy as np
 from tt3000 import models
 from tt3000.controllers.base import ArmInfo, FrictionLaw, NominalModel
 from tt3000.runner.config.scenario import Scenario
+from tt3000.runner.sim.actuator import lag_torque, ripple_torque
 
 JOINTS = models.JOINTS
 
@@ -102,6 +103,7 @@ class Plant:
         self._dist_phase = math.radians(float(dist.phase_deg))
         self._disturbed = any(a != 0.0 for a in self._dist_amp)
         self._views_of: mujoco.MjData | None = None
+        self._setup_drive()
 
     # -- set-up -------------------------------------------------------------------------------
 
@@ -115,6 +117,29 @@ class Plant:
                 f"{m.dof_frictionloss[self.dof]} disagree with the friction table (expected {damping} / {loss}); "
                 "edit both together"
             )
+
+    def _setup_drive(self) -> None:
+        """The drive's dynamics (scenario [drive]): the current loop's lag and the torque ripple.
+
+        When either is on, the torque is no longer the held command: ``command`` starts a segment of
+        the lag at each sample and the passive callback writes the drive's torque to ``ctrl`` at every
+        physics step (every RK4 stage), before MuJoCo's actuation reads it.
+        """
+        drv = self.scenario.drive
+        self._omega = 2.0 * math.pi * float(drv.current_bandwidth_hz)
+        self._ripple_fraction = float(drv.ripple_fraction)
+        self._ripple_nm = np.array(drv.ripple_nm, dtype=float)
+        self._ripple_periods = float(drv.ripple_per_rev) * float(drv.gear_ratio)
+        self._rippled = self._ripple_fraction > 0.0 or bool(np.any(self._ripple_nm > 0.0))
+        self.drive_dynamics = math.isfinite(self._omega) or self._rippled
+        # the motor's angle on the joint scale (the joint's own in the rigid model)
+        self.motor_qpos = np.array([self.model.jnt_qposadr[j] for j in self.joint_ids])
+        self._reset_drive()
+
+    def _reset_drive(self) -> None:
+        self._seg_t = 0.0
+        self._seg_tau0 = np.zeros(len(JOINTS))
+        self._seg_u = np.zeros(len(JOINTS))
 
     def _apply_mismatch(self) -> None:
         """Scale the true inertial parameters (scenario [plant]); nominal knowledge is unchanged."""
@@ -149,7 +174,37 @@ class Plant:
         self.set_payload(self.initial_payload())
         d.qpos[self.dof] = self.scenario.q0
         d.qvel[self.dof] = self.scenario.qd0
+        self._reset_drive()
         mujoco.mj_forward(self.model, d)
+
+    def command(self, u0: float, u1: float) -> None:
+        """The drive's input for the coming control period (N m, after delay and saturation).
+
+        Without drive dynamics it is the actuators' ``ctrl``, held until the next sample (zero-order
+        hold).  With them, a new segment of the current loop's lag starts now from the torque the
+        drive has now (the lag's state is continuous), and ``ctrl`` is the drive's torque.
+        """
+        d = self.data
+        if not self.drive_dynamics:
+            d.ctrl[0] = u0
+            d.ctrl[1] = u1
+            return
+        t = float(d.time)
+        self._seg_tau0 = lag_torque(self._seg_tau0, self._seg_u, self._omega, t - self._seg_t)
+        self._seg_u = np.array([u0, u1], dtype=float)
+        self._seg_t = t
+        self._write_drive(d)
+
+    def drive_torque(self, d: mujoco.MjData) -> np.ndarray:
+        """The torque (N m per joint) the drive delivers at d's time and motor angle."""
+        tau = lag_torque(self._seg_tau0, self._seg_u, self._omega, float(d.time) - self._seg_t)
+        if self._rippled:
+            tau = ripple_torque(tau, d.qpos[self.motor_qpos], self._ripple_fraction, self._ripple_nm,
+                                self._ripple_periods)
+        return tau
+
+    def _write_drive(self, d: mujoco.MjData) -> None:
+        d.ctrl[:2] = self.drive_torque(d)
 
     def set_payload(self, mass: float) -> None:
         """Payload mass (kg): a solid sphere at the scenario's offset from the tool site.
@@ -174,8 +229,8 @@ class Plant:
     def passive(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         """mjcb_passive, the plant's own forces at every physics step (every RK4 stage at its time).
 
-        Adds the asymmetric remainder of the friction law to qfrc_passive and writes the external
-        disturbance tau_d(t) to qfrc_applied.  Hot path: plain floats, cached array views.
+        Adds the asymmetric remainder of the friction law to qfrc_passive, writes the external
+        disturbance tau_d(t) to qfrc_applied and, with drive dynamics, the drive's torque to ctrl.  Hot path: plain floats, cached array views.
         """
         if d is not self._views_of:
             self._bind_views(d)
@@ -183,6 +238,8 @@ class Plant:
         qvel, qfrc = self._qvel, self._qfrc_passive
         qfrc[d0] -= self._dv[0] * abs(qvel[d0]) + self._off[0]
         qfrc[d1] -= self._dv[1] * abs(qvel[d1]) + self._off[1]
+        if self.drive_dynamics:
+            self._write_drive(d)
         if self._disturbed:
             s = math.sin(self._dist_w * d.time + self._dist_phase)
             self._qfrc_applied[d0] = self._dist_amp[0] * s

@@ -25,6 +25,10 @@ EQ42_FRICTION = {
     "t2": (7.9495, 8.5941, -4.2873, 4.2454),
 }
 
+#: The plant's smallest inertia eigenvalue (kg m^2, at q2 = 0, no payload; models/README.md): what stability
+#: bounds of explicit forces are computed on.
+LAMBDA_MIN_PLANT = 0.03
+
 #: The arm's joints, in order (the MJCF's joint names): T1 and T2.
 JOINTS = ("t1", "t2")
 

@@ -168,6 +168,12 @@ SCHEMA: tuple[Key, ...] = (
        "joint side): + A sin(p N theta)", low=0.0, high=100.0, omit_default=True),
     _K("drive", "ripple_per_rev", "int", 2, "1/rev", "ripple periods per motor revolution (default: a harmonic "
        "drive's two per wave-generator revolution)", low=1, high=1000, omit_default=True),
+    _K("friction", "static_ratio", "vec", [1.0, 1.0], "", "Stribeck friction: break-away (static) level F_s / F_c "
+       "of each direction's Coulomb level; F = [F_c + (F_s - F_c) exp(-(qd / v_s)^2)] sign(qd) + viscous "
+       "(1 = off)", low=1.0, high=5.0, omit_default=True),
+    _K("friction", "stribeck_velocity", "vec", [0.05, 0.05], "rad/s", "Stribeck velocity v_s (the decay from F_s to "
+       "F_c); with sim_dt it must keep the decay's explicit anti-damping stable (docs/plant.md)", low=0.0, high=10.0,
+       open_low=True, omit_default=True),
 )
 SECTIONS = tuple(dict.fromkeys(k.section for k in SCHEMA if k.section))
 _BY_DOTTED = {k.dotted: k for k in SCHEMA}
@@ -242,6 +248,14 @@ class DriveConfig:
 
 
 @dataclass(frozen=True)
+class FrictionConfig:
+    """Stribeck friction on top of the plant's friction law: static_ratio (n,) F_s / F_c, stribeck_velocity (n,) rad/s."""
+
+    static_ratio: tuple[float, ...]
+    stribeck_velocity: tuple[float, ...]
+
+
+@dataclass(frozen=True)
 class PlantConfig:
     """Scale factors of the plant's true friction and inertia (model mismatch)."""
 
@@ -254,7 +268,7 @@ class PlantConfig:
 
 _SECTION_TYPES = {"reference": ReferenceConfig, "disturbance": DisturbanceConfig, "payload": PayloadConfig,
                   "noise": NoiseConfig, "limits": LimitsConfig, "plant": PlantConfig, "sensing": SensingConfig,
-                  "drive": DriveConfig}
+                  "drive": DriveConfig, "friction": FrictionConfig}
 
 
 def _frozen(v: Any) -> Any:
@@ -284,6 +298,7 @@ class Scenario:
     plant: PlantConfig
     sensing: SensingConfig
     drive: DriveConfig
+    friction: FrictionConfig
     source: str = "<dict>"
 
     @property
@@ -440,6 +455,33 @@ def _check(d: dict[str, Any]) -> None:
         raise ScenarioError(f"key 'qd0': {d['qd0']!r} rad/s exceeds max_velocity = {d['max_velocity']!r}; "
                             "the run would diverge at t = 0")
     _check_joint_range(d)
+    _check_stribeck(d)
+
+
+#: The largest slope of the Stribeck decay (F_s - F_c)(1 - exp(-(v / v_s)^2)) is this times (F_s - F_c) / v_s.
+STRIBECK_SLOPE = math.sqrt(2.0) * math.exp(-0.5)
+#: Explicit stability bound of that slope: sim_dt x slope / inertia below this (docs/plant.md).
+STRIBECK_STEP_LIMIT = 2.0
+
+
+def _check_stribeck(d: dict[str, Any]) -> None:
+    """The Stribeck decay is an explicit force in the passive callback: its anti-damping slope, on the
+    plant's smallest inertia eigenvalue, must stay inside the step's stability bound."""
+    from tt3000.models import EQ42_FRICTION, LAMBDA_MIN_PLANT
+
+    fr = d["friction"]
+    for i, joint in enumerate(models.JOINTS):
+        ratio, vs = fr["static_ratio"][i], fr["stribeck_velocity"][i]
+        if ratio == 1.0:
+            continue
+        fc = max(abs(EQ42_FRICTION[joint][2]), abs(EQ42_FRICTION[joint][3])) * d["plant"]["friction_scale"][i]
+        slope = STRIBECK_SLOPE * (ratio - 1.0) * fc / vs
+        if d["sim_dt"] * slope / LAMBDA_MIN_PLANT >= STRIBECK_STEP_LIMIT:
+            vmin = d["sim_dt"] * STRIBECK_SLOPE * (ratio - 1.0) * fc / (STRIBECK_STEP_LIMIT * LAMBDA_MIN_PLANT)
+            raise ScenarioError(
+                f"key 'friction.stribeck_velocity': joint {i + 1}'s {vs!r} rad/s is too small for sim_dt = {d['sim_dt']!r} s "
+                f"(the decay from F_s to F_c is an explicit force of slope up to {slope:.4g} N m s/rad on an inertia of "
+                f"{LAMBDA_MIN_PLANT:g} kg m^2); expected a Stribeck velocity above {vmin:.3g} rad/s, or a smaller sim_dt")
 
 
 def _check_joint_range(d: dict[str, Any]) -> None:

@@ -69,6 +69,27 @@ def ripple_torque(tau: np.ndarray, theta: np.ndarray, fraction: float, amplitude
     return tau * (1.0 + fraction * s) + amplitude * s
 
 
+def stribeck_excess(v: np.ndarray, excess_plus: np.ndarray, excess_minus: np.ndarray,
+                    v_s: np.ndarray) -> np.ndarray:
+    """The Stribeck decay the passive callback adds: (F_s - F_c)(sign v) (1 - exp(-(v / v_s)^2)), N m.
+
+    The plant's frictionloss and offset hold the static levels F_s (the stiction window is
+    [F_s-, F_s+]); while sliding this force, in the direction of motion, takes the friction down to
+    F_c + (F_s - F_c) exp(-(v / v_s)^2).  excess_plus = F_s+ - F_c+ >= 0, excess_minus = F_s- - F_c-
+    <= 0 (N m).  It is smooth at v = 0 (it starts as v^2).
+    """
+    return np.where(v > 0.0, excess_plus, excess_minus) * -np.expm1(-np.square(v / v_s))
+
+
+def stribeck_friction(v: np.ndarray, fv_minus: np.ndarray, fv_plus: np.ndarray, fc_minus: np.ndarray,
+                      fc_plus: np.ndarray, static_ratio: np.ndarray, v_s: np.ndarray) -> np.ndarray:
+    """The friction law with Stribeck's decay, per direction (N m, opposing the motion, 0 at v = 0):
+    F = [F_c + (F_s - F_c) exp(-(v / v_s)^2)] sign v + f_v v, F_s = static_ratio x F_c of that direction."""
+    fc = np.where(v > 0.0, fc_plus, np.where(v < 0.0, fc_minus, 0.0))
+    fv = np.where(v > 0.0, fv_plus, fv_minus)
+    return fc * (1.0 + (static_ratio - 1.0) * np.exp(-np.square(v / v_s))) + fv * v
+
+
 class Sensor:
     """The measurement chain of q and qd, in this order (docs/plant.md):
 

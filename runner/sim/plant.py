@@ -18,7 +18,7 @@ import numpy as np
 from tt3000 import models
 from tt3000.controllers.base import ArmInfo, FrictionLaw, NominalModel
 from tt3000.runner.config.scenario import Scenario
-from tt3000.runner.sim.actuator import lag_torque, ripple_torque
+from tt3000.runner.sim.actuator import lag_torque, ripple_torque, stribeck_excess
 
 JOINTS = models.JOINTS
 
@@ -80,11 +80,19 @@ class Plant:
         self._check_symmetric_parts(law)
         self.friction = law.scaled(scenario.plant.friction_scale)
         parts = self.friction.parts()
+        # Stribeck (scenario [friction]): the constraint and the offset hold the static levels F_s = ratio F_c,
+        # the passive callback adds the decay to F_c while sliding (stribeck_excess).
+        ratio = np.array(scenario.friction.static_ratio, dtype=float)
+        self.stribeck = bool(np.any(ratio != 1.0))
         m.dof_damping[self.dof] = parts.viscous
-        m.dof_frictionloss[self.dof] = parts.coulomb
+        m.dof_frictionloss[self.dof] = parts.coulomb * ratio if self.stribeck else parts.coulomb
         # The asymmetric remainder, applied in the passive callback, as plain floats (hot path).
         self._dv = (float(parts.viscous_asym[0]), float(parts.viscous_asym[1]))
-        self._off = (float(parts.offset[0]), float(parts.offset[1]))
+        off = parts.offset * ratio if self.stribeck else parts.offset
+        self._off = (float(off[0]), float(off[1]))
+        self._excess_plus = (ratio - 1.0) * self.friction.fc_plus
+        self._excess_minus = (ratio - 1.0) * self.friction.fc_minus
+        self._v_s = np.array(scenario.friction.stribeck_velocity, dtype=float)
         self._d0, self._d1 = int(self.dof[0]), int(self.dof[1])
 
         self._apply_mismatch()
@@ -238,6 +246,10 @@ class Plant:
         qvel, qfrc = self._qvel, self._qfrc_passive
         qfrc[d0] -= self._dv[0] * abs(qvel[d0]) + self._off[0]
         qfrc[d1] -= self._dv[1] * abs(qvel[d1]) + self._off[1]
+        if self.stribeck:
+            dec = stribeck_excess(np.array([qvel[d0], qvel[d1]]), self._excess_plus, self._excess_minus, self._v_s)
+            qfrc[d0] += dec[0]
+            qfrc[d1] += dec[1]
         if self.drive_dynamics:
             self._write_drive(d)
         if self._disturbed:

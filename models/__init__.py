@@ -29,6 +29,11 @@ EQ42_FRICTION = {
 #: bounds of explicit forces are computed on.
 LAMBDA_MIN_PLANT = 0.03
 
+#: The most rotor inertia (kg m^2, on the joint scale) an elastic joint may move from the rigid model to its
+#: rotor: T2's armature; for T1 (no armature: the fit lumps its rotor into link 1) 0.02 of link 1's own
+#: 0.0245 (models/README.md).
+ROTOR_INERTIA_MAX = {"t1": 0.02, "t2": 0.027052}
+
 #: The arm's joints, in order (the MJCF's joint names): T1 and T2.
 JOINTS = ("t1", "t2")
 

@@ -174,6 +174,18 @@ SCHEMA: tuple[Key, ...] = (
     _K("friction", "stribeck_velocity", "vec", [0.05, 0.05], "rad/s", "Stribeck velocity v_s (the decay from F_s to "
        "F_c); with sim_dt it must keep the decay's explicit anti-damping stable (docs/plant.md)", low=0.0, high=10.0,
        open_low=True, omit_default=True),
+    _K("elasticity", "stiffness", "vec", [math.inf, math.inf], "N m/rad", "joint elasticity: the gear as a spring "
+       "between a motor rotor and the link (a two-mass joint; the motor's torque and the drive's friction act on the "
+       "rotor, the disturbance and payload on the link); inf = rigid (off)", low=0.0, high=1e8, open_low=True,
+       inf_ok=True, omit_default=True),
+    _K("elasticity", "damping", "vec", [0.0, 0.0], "N m s/rad", "the gear's damping, parallel to its stiffness",
+       low=0.0, high=1e4, omit_default=True),
+    _K("elasticity", "rotor_inertia", "vec", [0.02, 0.027052], "kg m^2", "the rotor's inertia on the joint scale, moved "
+       "from the rigid model's armature (T2, at most 0.027052) or link 1's own inertia (T1, at most 0.02) to the rotor",
+       low=0.0, high=0.027052, open_low=True, omit_default=True),
+    _K("elasticity", "backlash", "vec", [0.0, 0.0], "rad", "play of the gear (total, on the joint scale): the spring "
+       "acts only outside a dead zone of this width (needs a finite stiffness)", low=0.0, high=0.05,
+       omit_default=True),
 )
 SECTIONS = tuple(dict.fromkeys(k.section for k in SCHEMA if k.section))
 _BY_DOTTED = {k.dotted: k for k in SCHEMA}
@@ -256,6 +268,17 @@ class FrictionConfig:
 
 
 @dataclass(frozen=True)
+class ElasticityConfig:
+    """The two-mass joint: stiffness (n,) N m/rad (inf: rigid), damping (n,) N m s/rad, rotor_inertia (n,)
+    kg m^2, backlash (n,) rad."""
+
+    stiffness: tuple[float, ...]
+    damping: tuple[float, ...]
+    rotor_inertia: tuple[float, ...]
+    backlash: tuple[float, ...]
+
+
+@dataclass(frozen=True)
 class PlantConfig:
     """Scale factors of the plant's true friction and inertia (model mismatch)."""
 
@@ -268,7 +291,7 @@ class PlantConfig:
 
 _SECTION_TYPES = {"reference": ReferenceConfig, "disturbance": DisturbanceConfig, "payload": PayloadConfig,
                   "noise": NoiseConfig, "limits": LimitsConfig, "plant": PlantConfig, "sensing": SensingConfig,
-                  "drive": DriveConfig, "friction": FrictionConfig}
+                  "drive": DriveConfig, "friction": FrictionConfig, "elasticity": ElasticityConfig}
 
 
 def _frozen(v: Any) -> Any:
@@ -299,6 +322,7 @@ class Scenario:
     sensing: SensingConfig
     drive: DriveConfig
     friction: FrictionConfig
+    elasticity: ElasticityConfig
     source: str = "<dict>"
 
     @property
@@ -455,6 +479,7 @@ def _check(d: dict[str, Any]) -> None:
         raise ScenarioError(f"key 'qd0': {d['qd0']!r} rad/s exceeds max_velocity = {d['max_velocity']!r}; "
                             "the run would diverge at t = 0")
     _check_joint_range(d)
+    _check_elasticity(d)
     _check_stribeck(d)
 
 
@@ -467,7 +492,7 @@ STRIBECK_STEP_LIMIT = 2.0
 def _check_stribeck(d: dict[str, Any]) -> None:
     """The Stribeck decay is an explicit force in the passive callback: its anti-damping slope, on the
     plant's smallest inertia eigenvalue, must stay inside the step's stability bound."""
-    from tt3000.models import EQ42_FRICTION, LAMBDA_MIN_PLANT
+    from tt3000.models import EQ42_FRICTION
 
     fr = d["friction"]
     for i, joint in enumerate(models.JOINTS):
@@ -476,12 +501,52 @@ def _check_stribeck(d: dict[str, Any]) -> None:
             continue
         fc = max(abs(EQ42_FRICTION[joint][2]), abs(EQ42_FRICTION[joint][3])) * d["plant"]["friction_scale"][i]
         slope = STRIBECK_SLOPE * (ratio - 1.0) * fc / vs
-        if d["sim_dt"] * slope / LAMBDA_MIN_PLANT >= STRIBECK_STEP_LIMIT:
-            vmin = d["sim_dt"] * STRIBECK_SLOPE * (ratio - 1.0) * fc / (STRIBECK_STEP_LIMIT * LAMBDA_MIN_PLANT)
+        inertia = _friction_inertia(d, i)
+        if d["sim_dt"] * slope / inertia >= STRIBECK_STEP_LIMIT:
+            vmin = d["sim_dt"] * STRIBECK_SLOPE * (ratio - 1.0) * fc / (STRIBECK_STEP_LIMIT * inertia)
             raise ScenarioError(
                 f"key 'friction.stribeck_velocity': joint {i + 1}'s {vs!r} rad/s is too small for sim_dt = {d['sim_dt']!r} s "
                 f"(the decay from F_s to F_c is an explicit force of slope up to {slope:.4g} N m s/rad on an inertia of "
-                f"{LAMBDA_MIN_PLANT:g} kg m^2); expected a Stribeck velocity above {vmin:.3g} rad/s, or a smaller sim_dt")
+                f"{inertia:.4g} kg m^2); expected a Stribeck velocity above {vmin:.3g} rad/s, or a smaller sim_dt")
+
+
+def _friction_inertia(d: dict[str, Any], i: int) -> float:
+    """The smallest inertia joint i's friction acts on: the plant's lambda_min(M), or the rotor's (elastic)."""
+    from tt3000.models import LAMBDA_MIN_PLANT
+
+    el = d["elasticity"]
+    if math.isinf(el["stiffness"][i]):
+        return LAMBDA_MIN_PLANT
+    return min(LAMBDA_MIN_PLANT, el["rotor_inertia"][i] * d["plant"]["armature_scale"])
+
+
+#: Largest sim_dt x omega of the gear's spring (RK4 is stable to 2.83 on the imaginary axis; docs/plant.md).
+ELASTIC_STEP_LIMIT = 2.0
+
+
+def _check_elasticity(d: dict[str, Any]) -> None:
+    """Rotor inertia within what the rigid model holds; the spring's frequency resolved by the step;
+    backlash only with a spring."""
+    from tt3000.models import LAMBDA_MIN_PLANT, ROTOR_INERTIA_MAX
+
+    el = d["elasticity"]
+    for i, joint in enumerate(models.JOINTS):
+        k, jm, play = el["stiffness"][i], el["rotor_inertia"][i], el["backlash"][i]
+        if jm > ROTOR_INERTIA_MAX[joint]:
+            raise ScenarioError(f"key 'elasticity.rotor_inertia': joint {i + 1}'s {jm!r} kg m^2 is more than the rigid "
+                                f"model holds to move to the rotor; expected at most {ROTOR_INERTIA_MAX[joint]:g} kg m^2")
+        if math.isinf(k):
+            if play > 0.0:
+                raise ScenarioError(f"key 'elasticity.backlash': joint {i + 1} has play {play!r} rad but a rigid gear; "
+                                    "backlash needs a finite elasticity.stiffness (the spring outside the dead zone)")
+            continue
+        jm_s = jm * d["plant"]["armature_scale"]
+        omega = math.sqrt(k * (1.0 / jm_s + 1.0 / LAMBDA_MIN_PLANT))
+        if d["sim_dt"] * omega >= ELASTIC_STEP_LIMIT:
+            raise ScenarioError(
+                f"key 'elasticity.stiffness': joint {i + 1}'s {k!r} N m/rad gives the gear a resonance up to {omega:.4g} rad/s, "
+                f"too fast for sim_dt = {d['sim_dt']!r} s (sim_dt x omega = {d['sim_dt'] * omega:.3g}); expected sim_dt below "
+                f"{ELASTIC_STEP_LIMIT / omega:.3g} s (0.5 / omega for an accurate resonance), or a softer gear")
 
 
 def _check_joint_range(d: dict[str, Any]) -> None:

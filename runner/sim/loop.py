@@ -89,6 +89,8 @@ class Session:
         self.sensor = Sensor(scenario.noise, np.random.default_rng(scenario.seed), scenario.sensing, scenario.drive,
                              self.control_dt)
         self.actuator = Actuator(scenario.limits)
+        enc_q, enc_v = plant.encoder_qpos, plant.encoder_dof
+        self._encoder = None if list(enc_q) == [0, 1] and list(enc_v) == [0, 1] else (enc_q, enc_v)
         self.switches = plant.payload_switches()
         self.n_steps = n_ctrl * self.spc
         self.row = 0
@@ -141,11 +143,13 @@ class Session:
         if abs(v0) > vmax or abs(v1) > vmax:
             raise Stop("diverged", f"joint velocity {max(abs(v0), abs(v1)):.3g} rad/s exceeds max_velocity = "
                                    f"{vmax:g} at t = {t:.4f} s")
-        q = qpos.copy()
-        qd = qvel.copy()
+        q = qpos[:2].copy()
+        qd = qvel[:2].copy()
         self.q_log[row] = q
         self.qd_log[row] = qd
         self.taud_log[row] = self.plant.disturbance(d.time)
+        if self._encoder is not None:  # the encoder reads the elastic joint's rotor
+            q, qd = qpos[self._encoder[0]], qvel[self._encoder[1]]
         self.sensor.measure(q, qd)
         q.flags.writeable = False
         qd.flags.writeable = False

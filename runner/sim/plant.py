@@ -32,6 +32,51 @@ def load_model() -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_path(str(models.MODEL_PATH))
 
 
+#: Mass of a rotor body (kg): it sits on its axis, so only its inertia about the axis acts (no gravity torque).
+ROTOR_MASS = 1e-3
+
+
+def elastic_joints(scenario: Scenario) -> list[int]:
+    """Indices of the joints with a finite gear stiffness (scenario [elasticity]): they get a rotor."""
+    return [i for i, k in enumerate(scenario.elasticity.stiffness) if math.isfinite(k)]
+
+
+def elastic_model(scenario: Scenario) -> mujoco.MjModel:
+    """The MJCF with a two-mass joint for each elastic joint: an MjSpec edit of the shipped model.
+
+    Each elastic joint j gets a body ``rotor_<j>`` on the world's z axis (its dofs come after the
+    links', so the links stay dofs 0 and 1) with a hinge ``rotor_<j>`` of inertia rotor_inertia, a
+    fixed tendon ``gear_<j>`` of length rotor angle - link angle carrying the gear's stiffness and
+    damping (its spring length is the dead zone [-backlash/2, backlash/2]), and the motor ``j`` moved
+    to the rotor.  The rotor's inertia is taken from the link joint's armature, and for T1 (which has
+    none) from link 1's own inertia, so the rigid limit has the rigid model's mass matrix.  The rotor
+    angle is on the joint's scale (the motor shaft turns gear_ratio times as far).
+    """
+    spec = mujoco.MjSpec.from_file(str(models.MODEL_PATH))
+    el = scenario.elasticity
+    for i in elastic_joints(scenario):
+        j = JOINTS[i]
+        jm = float(el.rotor_inertia[i])
+        rotor = spec.worldbody.add_body(name=f"rotor_{j}", mass=ROTOR_MASS, inertia=[jm, jm, jm])
+        rotor.add_joint(name=f"rotor_{j}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1],
+                        limited=mujoco.mjtLimited.mjLIMITED_FALSE)
+        half = 0.5 * float(el.backlash[i])
+        gear = spec.add_tendon(name=f"gear_{j}", stiffness=[float(el.stiffness[i]), 0.0, 0.0],
+                               damping=[float(el.damping[i]), 0.0, 0.0], springlength=[-half, half])
+        gear.wrap_joint(f"rotor_{j}", 1.0)
+        gear.wrap_joint(j, -1.0)
+        spec.actuator(j).target = f"rotor_{j}"
+        link_joint = spec.joint(j)
+        take = min(jm, float(link_joint.armature))
+        link_joint.armature = float(link_joint.armature) - take
+        if jm > take:
+            body = spec.body(link_joint.parent.name)
+            inertia = np.array(body.inertia, dtype=float)
+            inertia[2] -= jm - take
+            body.inertia = inertia
+    return spec.compile()
+
+
 def _numeric(m: mujoco.MjModel, name: str) -> np.ndarray:
     nid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_NUMERIC, name)
     if nid < 0:
@@ -66,7 +111,10 @@ class Plant:
 
     def __init__(self, scenario: Scenario, model: mujoco.MjModel | None = None) -> None:
         self.scenario = scenario
-        m = load_model() if model is None else model
+        self.elastic = elastic_joints(scenario)
+        if self.elastic and model is not None:
+            raise PlantError("an elastic scenario builds its own model (elastic_model); do not pass one")
+        m = elastic_model(scenario) if self.elastic else (load_model() if model is None else model)
         self.model = m
         m.opt.timestep = scenario.sim_dt
         m.opt.integrator = int(mujoco.mjtIntegrator.__members__[f"mjINT_{scenario.integrator.upper()}"])
@@ -75,6 +123,16 @@ class Plant:
         self.payload_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "payload")
         self.tool_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tool")
         self.link_ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in ("link1", "link2")]
+        # The rotor of each joint: its own hinge in the elastic model, the joint itself when rigid.  The
+        # drive's friction acts there, and a motor-side encoder reads it.
+        rotor_jnt = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"rotor_{j}") if i in self.elastic else jid
+                     for i, (j, jid) in enumerate(zip(JOINTS, self.joint_ids))]
+        self.rotor_ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"rotor_{JOINTS[i]}") for i in self.elastic]
+        self.rotor_dof = np.array([m.jnt_dofadr[j] for j in rotor_jnt])
+        self.rotor_qpos = np.array([m.jnt_qposadr[j] for j in rotor_jnt])
+        motor_side = scenario.sensing.encoder_side == "motor"
+        self.encoder_qpos = self.rotor_qpos if motor_side else np.array([m.jnt_qposadr[j] for j in self.joint_ids])
+        self.encoder_dof = self.rotor_dof if motor_side else self.dof
 
         law = model_friction(m)
         self._check_symmetric_parts(law)
@@ -84,8 +142,10 @@ class Plant:
         # the passive callback adds the decay to F_c while sliding (stribeck_excess).
         ratio = np.array(scenario.friction.static_ratio, dtype=float)
         self.stribeck = bool(np.any(ratio != 1.0))
-        m.dof_damping[self.dof] = parts.viscous
-        m.dof_frictionloss[self.dof] = parts.coulomb * ratio if self.stribeck else parts.coulomb
+        m.dof_damping[self.dof] = 0.0
+        m.dof_frictionloss[self.dof] = 0.0
+        m.dof_damping[self.rotor_dof] = parts.viscous
+        m.dof_frictionloss[self.rotor_dof] = parts.coulomb * ratio if self.stribeck else parts.coulomb
         # The asymmetric remainder, applied in the passive callback, as plain floats (hot path).
         self._dv = (float(parts.viscous_asym[0]), float(parts.viscous_asym[1]))
         off = parts.offset * ratio if self.stribeck else parts.offset
@@ -93,7 +153,8 @@ class Plant:
         self._excess_plus = (ratio - 1.0) * self.friction.fc_plus
         self._excess_minus = (ratio - 1.0) * self.friction.fc_minus
         self._v_s = np.array(scenario.friction.stribeck_velocity, dtype=float)
-        self._d0, self._d1 = int(self.dof[0]), int(self.dof[1])
+        self._d0, self._d1 = int(self.dof[0]), int(self.dof[1])  # the links: the disturbance acts there
+        self._f0, self._f1 = int(self.rotor_dof[0]), int(self.rotor_dof[1])  # the drive's friction
 
         self._apply_mismatch()
         self.data = mujoco.MjData(m)
@@ -140,8 +201,6 @@ class Plant:
         self._ripple_periods = float(drv.ripple_per_rev) * float(drv.gear_ratio)
         self._rippled = self._ripple_fraction > 0.0 or bool(np.any(self._ripple_nm > 0.0))
         self.drive_dynamics = math.isfinite(self._omega) or self._rippled
-        # the motor's angle on the joint scale (the joint's own in the rigid model)
-        self.motor_qpos = np.array([self.model.jnt_qposadr[j] for j in self.joint_ids])
         self._reset_drive()
 
     def _reset_drive(self) -> None:
@@ -158,6 +217,8 @@ class Plant:
         m.body_inertia[b2] *= p.link2_mass_scale
         m.body_ipos[b2] *= p.link2_com_scale
         m.dof_armature[self.dof] *= p.armature_scale
+        for b in self.rotor_ids:
+            m.body_inertia[b] *= p.armature_scale
 
     # -- run-time -----------------------------------------------------------------------------
 
@@ -182,6 +243,9 @@ class Plant:
         self.set_payload(self.initial_payload())
         d.qpos[self.dof] = self.scenario.q0
         d.qvel[self.dof] = self.scenario.qd0
+        for i in self.elastic:  # the rotor at the link's angle: the gear unloaded
+            d.qpos[self.rotor_qpos[i]] = self.scenario.q0[i]
+            d.qvel[self.rotor_dof[i]] = self.scenario.qd0[i]
         self._reset_drive()
         mujoco.mj_forward(self.model, d)
 
@@ -207,7 +271,7 @@ class Plant:
         """The torque (N m per joint) the drive delivers at d's time and motor angle."""
         tau = lag_torque(self._seg_tau0, self._seg_u, self._omega, float(d.time) - self._seg_t)
         if self._rippled:
-            tau = ripple_torque(tau, d.qpos[self.motor_qpos], self._ripple_fraction, self._ripple_nm,
+            tau = ripple_torque(tau, d.qpos[self.rotor_qpos], self._ripple_fraction, self._ripple_nm,
                                 self._ripple_periods)
         return tau
 
@@ -242,14 +306,15 @@ class Plant:
         """
         if d is not self._views_of:
             self._bind_views(d)
-        d0, d1 = self._d0, self._d1
+        f0, f1 = self._f0, self._f1
         qvel, qfrc = self._qvel, self._qfrc_passive
-        qfrc[d0] -= self._dv[0] * abs(qvel[d0]) + self._off[0]
-        qfrc[d1] -= self._dv[1] * abs(qvel[d1]) + self._off[1]
+        qfrc[f0] -= self._dv[0] * abs(qvel[f0]) + self._off[0]
+        qfrc[f1] -= self._dv[1] * abs(qvel[f1]) + self._off[1]
         if self.stribeck:
-            dec = stribeck_excess(np.array([qvel[d0], qvel[d1]]), self._excess_plus, self._excess_minus, self._v_s)
-            qfrc[d0] += dec[0]
-            qfrc[d1] += dec[1]
+            dec = stribeck_excess(np.array([qvel[f0], qvel[f1]]), self._excess_plus, self._excess_minus, self._v_s)
+            qfrc[f0] += dec[0]
+            qfrc[f1] += dec[1]
+        d0, d1 = self._d0, self._d1
         if self.drive_dynamics:
             self._write_drive(d)
         if self._disturbed:

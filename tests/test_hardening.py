@@ -477,8 +477,10 @@ def test_dask_missing_is_refused_before_anything_is_written(tmp_path, capsys, mo
 
 
 def test_a_sweep_too_large_to_plan_is_refused(tmp_path, capsys):
+    from tt3000.runner.config import suite
+
     refused(capsys, ["sweep", "--controller", "pd", "--scenario", "suite", "--seeds", "10000", "--out",
-                     str(tmp_path / "o")], "320,000 runs; at most 200,000")
+                     str(tmp_path / "o")], f"{len(suite.names()) * 10000:,} runs; at most 200,000")
     assert tree(tmp_path) == []
 
 

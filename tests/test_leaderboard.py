@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from tt3000.runner.cli.app import main
+from tt3000.runner.config.scenario import SUITE_VERSION
 from tt3000.runner.results.timeseries import read_timeseries
 from tt3000.runner.studies.leaderboard import Cell, rank_cells, statistics
 from tt3000.runner.studies.sweep import SweepEntry, SweepSpec, run_sweep
@@ -127,7 +128,7 @@ def test_markdown_has_every_metric_table(board):
     md = (board / "leaderboard.md").read_text(encoding="utf-8")
     for key in ("## Summary", "## Robustness", "## `rms_error_deg_after_transient` (deg; lower is better)",
                 "## `torque_rate_rms`", "## `mean_error_deg_last_period` (deg; closer to 0 is better)",
-                "diverged 3 of 3", "Suite version 1.0", "95 % confidence"):
+                "diverged 3 of 3", f"Suite version {SUITE_VERSION}", "95 % confidence"):
         assert key in md, key
 
 

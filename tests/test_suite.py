@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from tt3000.runner.config import suite
-from tt3000.runner.config.scenario import SUITE_VERSION, builtin_dir, builtin_names, defaults, load_scenario
+from tt3000.runner.config.scenario import SCHEMA, SUITE_VERSION, builtin_dir, builtin_names, defaults, load_scenario
 from tt3000.runner.execute.experiment import execute, prepare
 from tt3000.runner.sim.plant import Plant
 
@@ -27,6 +27,8 @@ GROUP_KEYS = {
     "saturation": {"limits.torque"},
     "reference": {"reference.frequency_hz", "reference.amplitude_deg"},
     "study": {"disturbance.amplitude", "payload.schedule"},
+    # one effect each (with the physics step that resolves it); suite-unmodelled-realistic combines them
+    "unmodelled": {k.dotted for k in SCHEMA if k.section in ("sensing", "drive", "friction", "elasticity")} | {"sim_dt"},
 }
 
 
@@ -60,14 +62,21 @@ def test_members_are_builtins_versioned_and_complete():
         assert sc.data["duration"] == 10.0
 
 
+def full(name: str) -> dict:
+    """Every key of a scenario, the ones left out of its data at their default too."""
+    d = flat(defaults())
+    d.update(flat(load_scenario(name).data))
+    return d
+
+
 def test_each_member_changes_one_factor_of_nominal():
-    nominal = flat(load_scenario("suite-nominal").data)
+    nominal = full("suite-nominal")
     assert nominal["disturbance.amplitude"] == [0.0, 0.0] and nominal["payload.schedule"] == [[0.0, 0.0]]
     for n in suite.names():
         g = suite.group_of(n)
         if g == "nominal":
             continue
-        diff = {k for k, v in flat(load_scenario(n).data).items() if v != nominal[k]} - {"name", "description"}
+        diff = {k for k, v in full(n).items() if v != nominal[k]} - {"name", "description"}
         assert diff, f"{n} equals suite-nominal"
         assert diff <= GROUP_KEYS[g], f"{n} ({g}) changes {sorted(diff - GROUP_KEYS[g])}"
         if g == "mismatch":

@@ -25,7 +25,7 @@ from tt3000.runner.config.errors import FileFormatError, ScenarioError
 from tt3000.runner.config.files import read_toml
 
 N_JOINTS = len(models.JOINTS)
-SUITE_VERSION = "1.0"
+SUITE_VERSION = "2.0"
 INTEGRATORS = ("Euler", "implicit", "implicitfast", "RK4")
 REFERENCE_KINDS = ("cosine", "hold")
 ENCODER_SIDES = ("link", "motor")

@@ -7,7 +7,9 @@ change to a member's content is a new suite version: results of different versio
 comparable.  ``docs/suite.md`` documents each member (what it tests and why).
 
 ``suite-nominal`` is the baseline; every other member changes one factor of it (``suite-study``,
-the study's full set-up, changes several at once).  The groups are the robustness criteria of
+the study's full set-up, changes several at once; so does ``suite-unmodelled-realistic``, every
+unmodelled effect at its plausible level).  Suite 2.0 keeps the 32 members of 1.0 unchanged (their
+runs are bit-identical) and adds the group ``unmodelled``.  The groups are the robustness criteria of
 ``tt3000 leaderboard``, as the perturbation families of the double-pendulum robustness board.
 
 Names that ``sweep`` and ``tune`` accept in a scenario list: a member name, any built-in scenario or
@@ -43,6 +45,8 @@ GROUPS: dict[str, str] = {
     "saturation": "torque saturation near the friction torque budget",
     "reference": "faster and larger reference trajectories",
     "study": "the study's full set-up, all stressors at once",
+    "unmodelled": "the plant's unmodelled effects (suite 2.0): encoder, velocity estimate, current loop, torque ripple, "
+                  "Stribeck friction, joint elasticity and backlash, one at a time (plausible and harsh), and all at once",
 }
 
 MEMBERS: tuple[Member, ...] = (
@@ -78,6 +82,21 @@ MEMBERS: tuple[Member, ...] = (
     Member("suite-reference-fast", "reference"),
     Member("suite-reference-large", "reference"),
     Member("suite-study", "study"),
+    Member("suite-unmodelled-encoder", "unmodelled"),
+    Member("suite-unmodelled-encoder-harsh", "unmodelled"),
+    Member("suite-unmodelled-velocity", "unmodelled"),
+    Member("suite-unmodelled-velocity-harsh", "unmodelled"),
+    Member("suite-unmodelled-current-loop", "unmodelled"),
+    Member("suite-unmodelled-current-loop-harsh", "unmodelled"),
+    Member("suite-unmodelled-ripple", "unmodelled"),
+    Member("suite-unmodelled-ripple-harsh", "unmodelled"),
+    Member("suite-unmodelled-stribeck", "unmodelled"),
+    Member("suite-unmodelled-stribeck-harsh", "unmodelled"),
+    Member("suite-unmodelled-elasticity", "unmodelled"),
+    Member("suite-unmodelled-elasticity-harsh", "unmodelled"),
+    Member("suite-unmodelled-backlash", "unmodelled"),
+    Member("suite-unmodelled-backlash-harsh", "unmodelled"),
+    Member("suite-unmodelled-realistic", "unmodelled"),
 )
 
 

@@ -25,9 +25,11 @@ from tt3000.runner.config.errors import FileFormatError, ScenarioError
 from tt3000.runner.config.files import read_toml
 
 N_JOINTS = len(models.JOINTS)
-SUITE_VERSION = "1.0"
+SUITE_VERSION = "2.0"
 INTEGRATORS = ("Euler", "implicit", "implicitfast", "RK4")
 REFERENCE_KINDS = ("cosine", "hold")
+ENCODER_SIDES = ("link", "motor")
+VELOCITY_SOURCES = ("true", "difference")
 #: Most control periods one run may have (the logged arrays are held in memory).
 MAX_CONTROL_PERIODS = 2_000_000
 #: Most payload schedule entries.
@@ -50,6 +52,9 @@ class Key:
     number for all), "vec3" (x, y, z) or "schedule" (a list of [time s, mass kg] pairs).
     low, high: the closed range of every number of the key (None: no bound on that side);
     ``open_low``: the low bound itself is excluded.  ``inf_ok``: +inf is allowed (means "off").
+    ``omit_default``: the key is left out of ``Scenario.data`` while it has its default (the keys of
+    the plant's unmodelled effects, added with suite 2.0: a scenario that does not use them keeps the
+    config.json, run identity and derived seeds it had before they existed).
     """
 
     section: str
@@ -64,6 +69,7 @@ class Key:
     inf_ok: bool = False
     choices: tuple[str, ...] = ()
     max_len: int = 0
+    omit_default: bool = False
 
     @property
     def dotted(self) -> str:
@@ -135,6 +141,51 @@ SCHEMA: tuple[Key, ...] = (
        high=10.0, open_low=True),
     _K("plant", "armature_scale", "float", 1.0, "", "multiplies the true rotor inertias", low=0.0, high=10.0,
        open_low=True),
+    # The plant's unmodelled effects (docs/plant.md): every default is off, and a key at its default is
+    # left out of Scenario.data.
+    _K("sensing", "encoder_cpr", "int", 0, "counts/rev", "encoder counts per revolution of the shaft it reads "
+       "(sensing.encoder_side); the angle is measured as floor(angle / quantum) x quantum, quantum = 2 pi / cpr on "
+       "the link, 2 pi / (cpr x drive.gear_ratio) on the motor; 0 = off (the exact angle)", low=0, high=2**40,
+       omit_default=True),
+    _K("sensing", "encoder_side", "choice", "link", "", "where the encoder sits: link (after the gear) or motor "
+       "(before it; reads the motor's angle, with [elasticity] the rotor's own)", choices=ENCODER_SIDES,
+       omit_default=True),
+    _K("sensing", "velocity", "choice", "true", "", "the measured qd: true, or difference (as a drive does: the "
+       "backward difference of the measured angle over control_dt, through a first-order low-pass)",
+       choices=VELOCITY_SOURCES, omit_default=True),
+    _K("sensing", "velocity_filter_hz", "float", math.inf, "Hz", "corner frequency of the differenced velocity's "
+       "first-order low-pass (inf = no filter)", low=0.0, high=1e6, open_low=True, inf_ok=True, omit_default=True),
+    _K("drive", "gear_ratio", "float", 100.0, "", "motor revolutions per joint revolution (assumption: a harmonic "
+       "drive of ratio 100); scales a motor-side encoder's counts and the torque ripple's period",
+       low=1.0, high=1e4, omit_default=True),
+    _K("drive", "current_bandwidth_hz", "float", math.inf, "Hz", "the current (torque) loop as a first-order lag "
+       "d tau / dt = 2 pi f (u - tau) on the saturated command u, exact between samples (inf = off: tau = u)",
+       low=0.0, high=1e6, open_low=True, inf_ok=True, omit_default=True),
+    _K("drive", "ripple_fraction", "float", 0.0, "", "torque ripple as a fraction of the torque: tau (1 + r sin(p N "
+       "theta)), theta the motor's angle on the joint scale, N = gear_ratio, p = ripple_per_rev", low=0.0, high=0.5,
+       omit_default=True),
+    _K("drive", "ripple_nm", "vec", [0.0, 0.0], "N m", "torque ripple independent of the torque (cogging, on the "
+       "joint side): + A sin(p N theta)", low=0.0, high=100.0, omit_default=True),
+    _K("drive", "ripple_per_rev", "int", 2, "1/rev", "ripple periods per motor revolution (default: a harmonic "
+       "drive's two per wave-generator revolution)", low=1, high=1000, omit_default=True),
+    _K("friction", "static_ratio", "vec", [1.0, 1.0], "", "Stribeck friction: break-away (static) level F_s / F_c "
+       "of each direction's Coulomb level; F = [F_c + (F_s - F_c) exp(-(qd / v_s)^2)] sign(qd) + viscous "
+       "(1 = off)", low=1.0, high=5.0, omit_default=True),
+    _K("friction", "stribeck_velocity", "vec", [0.05, 0.05], "rad/s", "Stribeck velocity v_s (the decay from F_s to "
+       "F_c); with sim_dt it must keep the decay's explicit anti-damping stable (docs/plant.md)", low=0.0, high=10.0,
+       open_low=True, omit_default=True),
+    _K("elasticity", "stiffness", "vec", [math.inf, math.inf], "N m/rad", "joint elasticity: the gear as a spring "
+       "between a motor rotor and the link (a two-mass joint; the motor's torque and the drive's friction act on the "
+       "rotor, the disturbance and payload on the link); inf = rigid (off)", low=0.0, high=1e8, open_low=True,
+       inf_ok=True, omit_default=True),
+    _K("elasticity", "damping", "vec", [0.0, 0.0], "N m s/rad", "the gear's damping, parallel to its stiffness",
+       low=0.0, high=1e4, omit_default=True),
+    _K("elasticity", "rotor_inertia", "vec", [0.02, 0.027052], "kg m^2", "the rotor's inertia on the joint scale, moved "
+       "from the rigid model's armature (T2, at most 0.027052) or link 1's own inertia (T1, at most 0.02) to the rotor",
+       low=0.0, high=0.027052, open_low=True, omit_default=True),
+    _K("elasticity", "backlash", "vec", [0.0, 0.0], "rad", "play of the gear (total, on the joint scale): the spring "
+       "acts only outside a dead zone of this width (needs a finite stiffness)", low=0.0, high=0.05,
+       omit_default=True),
 )
 SECTIONS = tuple(dict.fromkeys(k.section for k in SCHEMA if k.section))
 _BY_DOTTED = {k.dotted: k for k in SCHEMA}
@@ -188,6 +239,46 @@ class LimitsConfig:
 
 
 @dataclass(frozen=True)
+class SensingConfig:
+    """The encoder (counts per revolution, link or motor side) and the source of the measured qd."""
+
+    encoder_cpr: int
+    encoder_side: str
+    velocity: str
+    velocity_filter_hz: float
+
+
+@dataclass(frozen=True)
+class DriveConfig:
+    """The drive between command and joint: gear ratio, current-loop lag, torque ripple."""
+
+    gear_ratio: float
+    current_bandwidth_hz: float
+    ripple_fraction: float
+    ripple_nm: tuple[float, ...]
+    ripple_per_rev: int
+
+
+@dataclass(frozen=True)
+class FrictionConfig:
+    """Stribeck friction on top of the plant's friction law: static_ratio (n,) F_s / F_c, stribeck_velocity (n,) rad/s."""
+
+    static_ratio: tuple[float, ...]
+    stribeck_velocity: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class ElasticityConfig:
+    """The two-mass joint: stiffness (n,) N m/rad (inf: rigid), damping (n,) N m s/rad, rotor_inertia (n,)
+    kg m^2, backlash (n,) rad."""
+
+    stiffness: tuple[float, ...]
+    damping: tuple[float, ...]
+    rotor_inertia: tuple[float, ...]
+    backlash: tuple[float, ...]
+
+
+@dataclass(frozen=True)
 class PlantConfig:
     """Scale factors of the plant's true friction and inertia (model mismatch)."""
 
@@ -199,7 +290,8 @@ class PlantConfig:
 
 
 _SECTION_TYPES = {"reference": ReferenceConfig, "disturbance": DisturbanceConfig, "payload": PayloadConfig,
-                  "noise": NoiseConfig, "limits": LimitsConfig, "plant": PlantConfig}
+                  "noise": NoiseConfig, "limits": LimitsConfig, "plant": PlantConfig, "sensing": SensingConfig,
+                  "drive": DriveConfig, "friction": FrictionConfig, "elasticity": ElasticityConfig}
 
 
 def _frozen(v: Any) -> Any:
@@ -227,16 +319,26 @@ class Scenario:
     noise: NoiseConfig
     limits: LimitsConfig
     plant: PlantConfig
+    sensing: SensingConfig
+    drive: DriveConfig
+    friction: FrictionConfig
+    elasticity: ElasticityConfig
     source: str = "<dict>"
 
     @property
     def data(self) -> dict[str, Any]:
-        """The resolved scenario as a plain dict (lists, floats): JSON-ready, and what identities hash."""
+        """The resolved scenario as a plain dict (lists, floats): JSON-ready, and what identities hash.
+
+        Keys marked ``omit_default`` are left out while they have their default (and so is a section
+        left empty): from_dict restores them.
+        """
         out: dict[str, Any] = {}
         for k in SCHEMA:
             section = getattr(self, k.section) if k.section else self
             v = copy.deepcopy(getattr(section, k.name))
             v = [list(r) for r in v] if k.kind == "schedule" else (list(v) if isinstance(v, tuple) else v)
+            if k.omit_default and v == k.default:
+                continue
             (out.setdefault(k.section, {}) if k.section else out)[k.name] = v
         return out
 
@@ -377,6 +479,74 @@ def _check(d: dict[str, Any]) -> None:
         raise ScenarioError(f"key 'qd0': {d['qd0']!r} rad/s exceeds max_velocity = {d['max_velocity']!r}; "
                             "the run would diverge at t = 0")
     _check_joint_range(d)
+    _check_elasticity(d)
+    _check_stribeck(d)
+
+
+#: The largest slope of the Stribeck decay (F_s - F_c)(1 - exp(-(v / v_s)^2)) is this times (F_s - F_c) / v_s.
+STRIBECK_SLOPE = math.sqrt(2.0) * math.exp(-0.5)
+#: Explicit stability bound of that slope: sim_dt x slope / inertia below this (docs/plant.md).
+STRIBECK_STEP_LIMIT = 2.0
+
+
+def _check_stribeck(d: dict[str, Any]) -> None:
+    """The Stribeck decay is an explicit force in the passive callback: its anti-damping slope, on the
+    plant's smallest inertia eigenvalue, must stay inside the step's stability bound."""
+    from tt3000.models import EQ42_FRICTION
+
+    fr = d["friction"]
+    for i, joint in enumerate(models.JOINTS):
+        ratio, vs = fr["static_ratio"][i], fr["stribeck_velocity"][i]
+        if ratio == 1.0:
+            continue
+        fc = max(abs(EQ42_FRICTION[joint][2]), abs(EQ42_FRICTION[joint][3])) * d["plant"]["friction_scale"][i]
+        slope = STRIBECK_SLOPE * (ratio - 1.0) * fc / vs
+        inertia = _friction_inertia(d, i)
+        if d["sim_dt"] * slope / inertia >= STRIBECK_STEP_LIMIT:
+            vmin = d["sim_dt"] * STRIBECK_SLOPE * (ratio - 1.0) * fc / (STRIBECK_STEP_LIMIT * inertia)
+            raise ScenarioError(
+                f"key 'friction.stribeck_velocity': joint {i + 1}'s {vs!r} rad/s is too small for sim_dt = {d['sim_dt']!r} s "
+                f"(the decay from F_s to F_c is an explicit force of slope up to {slope:.4g} N m s/rad on an inertia of "
+                f"{inertia:.4g} kg m^2); expected a Stribeck velocity above {vmin:.3g} rad/s, or a smaller sim_dt")
+
+
+def _friction_inertia(d: dict[str, Any], i: int) -> float:
+    """The smallest inertia joint i's friction acts on: the plant's lambda_min(M), or the rotor's (elastic)."""
+    from tt3000.models import LAMBDA_MIN_PLANT
+
+    el = d["elasticity"]
+    if math.isinf(el["stiffness"][i]):
+        return LAMBDA_MIN_PLANT
+    return min(LAMBDA_MIN_PLANT, el["rotor_inertia"][i] * d["plant"]["armature_scale"])
+
+
+#: Largest sim_dt x omega of the gear's spring (RK4 is stable to 2.83 on the imaginary axis; docs/plant.md).
+ELASTIC_STEP_LIMIT = 2.0
+
+
+def _check_elasticity(d: dict[str, Any]) -> None:
+    """Rotor inertia within what the rigid model holds; the spring's frequency resolved by the step;
+    backlash only with a spring."""
+    from tt3000.models import LAMBDA_MIN_PLANT, ROTOR_INERTIA_MAX
+
+    el = d["elasticity"]
+    for i, joint in enumerate(models.JOINTS):
+        k, jm, play = el["stiffness"][i], el["rotor_inertia"][i], el["backlash"][i]
+        if jm > ROTOR_INERTIA_MAX[joint]:
+            raise ScenarioError(f"key 'elasticity.rotor_inertia': joint {i + 1}'s {jm!r} kg m^2 is more than the rigid "
+                                f"model holds to move to the rotor; expected at most {ROTOR_INERTIA_MAX[joint]:g} kg m^2")
+        if math.isinf(k):
+            if play > 0.0:
+                raise ScenarioError(f"key 'elasticity.backlash': joint {i + 1} has play {play!r} rad but a rigid gear; "
+                                    "backlash needs a finite elasticity.stiffness (the spring outside the dead zone)")
+            continue
+        jm_s = jm * d["plant"]["armature_scale"]
+        omega = math.sqrt(k * (1.0 / jm_s + 1.0 / LAMBDA_MIN_PLANT))
+        if d["sim_dt"] * omega >= ELASTIC_STEP_LIMIT:
+            raise ScenarioError(
+                f"key 'elasticity.stiffness': joint {i + 1}'s {k!r} N m/rad gives the gear a resonance up to {omega:.4g} rad/s, "
+                f"too fast for sim_dt = {d['sim_dt']!r} s (sim_dt x omega = {d['sim_dt'] * omega:.3g}); expected sim_dt below "
+                f"{ELASTIC_STEP_LIMIT / omega:.3g} s (0.5 / omega for an accurate resonance), or a softer gear")
 
 
 def _check_joint_range(d: dict[str, Any]) -> None:

@@ -2,7 +2,8 @@
 
 :class:`Session` is one run of a scenario on a plant: ``observe`` samples the joint state (and
 detects divergence), ``act`` checks a torque, logs the row and applies it through the drive
-(delay, saturation) as ``d.ctrl``, which MuJoCo holds until the next sample (zero-order hold).
+(delay, saturation, then ``Plant.command``: ``d.ctrl``, which MuJoCo holds until the next sample
+(zero-order hold), or the input of the drive's current loop when the scenario has one).
 :func:`simulate` drives a session from ``mjcb_control`` (the controller runs inside the simulation,
 on the first callback of every control period) and steps each payload segment with one
 ``mj_step(m, d, nstep)``; the Gymnasium environment drives the same session from its ``step``.
@@ -85,8 +86,11 @@ class Session:
         self.tau_app_log, self.taud_log, self.mass_log = a["tau_applied"], a["tau_d"], a["payload_mass"]
         self.tel_log = log.telemetry
         self._tel_shapes: dict[str, tuple[int, ...]] = {}
-        self.sensor = Sensor(scenario.noise, np.random.default_rng(scenario.seed))
+        self.sensor = Sensor(scenario.noise, np.random.default_rng(scenario.seed), scenario.sensing, scenario.drive,
+                             self.control_dt)
         self.actuator = Actuator(scenario.limits)
+        enc_q, enc_v = plant.encoder_qpos, plant.encoder_dof
+        self._encoder = None if list(enc_q) == [0, 1] and list(enc_v) == [0, 1] else (enc_q, enc_v)
         self.switches = plant.payload_switches()
         self.n_steps = n_ctrl * self.spc
         self.row = 0
@@ -101,6 +105,7 @@ class Session:
         """The plant at the scenario's initial state, the drive's delay line empty, no rows."""
         self.plant.reset()
         self.actuator.reset()
+        self.sensor.reset()
         self.plant.data.ctrl[:] = 0.0
         self.row = self.step = self._next_switch = 0
         self.log.state[ROWS] = 0
@@ -138,11 +143,13 @@ class Session:
         if abs(v0) > vmax or abs(v1) > vmax:
             raise Stop("diverged", f"joint velocity {max(abs(v0), abs(v1)):.3g} rad/s exceeds max_velocity = "
                                    f"{vmax:g} at t = {t:.4f} s")
-        q = qpos.copy()
-        qd = qvel.copy()
+        q = qpos[:2].copy()
+        qd = qvel[:2].copy()
         self.q_log[row] = q
         self.qd_log[row] = qd
         self.taud_log[row] = self.plant.disturbance(d.time)
+        if self._encoder is not None:  # the encoder reads the elastic joint's rotor
+            q, qd = qpos[self._encoder[0]], qvel[self._encoder[1]]
         self.sensor.measure(q, qd)
         q.flags.writeable = False
         qd.flags.writeable = False
@@ -176,9 +183,7 @@ class Session:
         u0, u1 = self.actuator.apply(float(tau[0]), float(tau[1]))
         self.tau_app_log[row, 0] = u0
         self.tau_app_log[row, 1] = u1
-        ctrl = self.plant.data.ctrl
-        ctrl[0] = u0
-        ctrl[1] = u1
+        self.plant.command(u0, u1)
         self.row = row + 1
 
     def commit(self, row: int, tel: Any) -> None:

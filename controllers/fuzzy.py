@@ -99,37 +99,15 @@ class FuzzyGrid:
         #: Width sigma_i of each input's sets, (m,) (inf for a single set).
         self.sigmas = sigmas
 
-        # Flat layout of the sets of the inputs that have more than one set (an input with a single
-        # set has nu = [1] and does not change xi or the rule order), for one vectorised evaluation.
-        active = [i for i in range(m) if sets_t[i] > 1]
-        self._active = np.array(active, dtype=np.intp)
-        ks = [sets_t[i] for i in active]
-        self._idx = np.repeat(np.arange(len(active)), ks).astype(np.intp)
-        self._cflat = np.concatenate([centres[i] for i in active]) if active else np.zeros(0)
-        self._inv_sflat = np.concatenate([np.full(sets_t[i], 1.0 / sigmas[i]) for i in active]) if active else np.zeros(0)
-        self._starts = np.concatenate(([0], np.cumsum(ks)[:-1])).astype(np.intp) if active else np.zeros(0, np.intp)
         spacing = (highs_a - lows_a) / np.maximum(np.array(sets_t) - 1, 1)
         self._xlo_all = lows_a - CLIP_SPACINGS * spacing
         self._xhi_all = highs_a + CLIP_SPACINGS * spacing
-        self._xidx = self._active[self._idx]  # input index of every flat set
-        self._zlo = self._xlo_all[self._xidx]
-        self._zhi = self._xhi_all[self._xidx]
-        # Preallocated work array of the normalised memberships (the outer-product views read it).
-        self._z = np.zeros(self._cflat.size)
-        self._segments = [(int(a), int(a) + k) for a, k in zip(self._starts, ks)]
-        # Outer-product stages over the active inputs; the last stage is xi.  The broadcasting views
-        # are built once, so one stage costs one ufunc call.
-        self._steps = []
-        if not active:
-            self._xi = np.ones(1)
-        else:
-            a, b = self._segments[0]
-            prev = self._z[a:b]
-            for a, b in self._segments[1:]:
-                dest = np.zeros(prev.size * (b - a))
-                self._steps.append((prev[:, None], self._z[a:b][None, :], dest.reshape(prev.size, b - a)))
-                prev = dest
-            self._xi = prev
+        # The evaluation (flat memberships of the inputs that have more than one set, then the outer
+        # products) is a SharedBasis of this one grid: one implementation for both.
+        self._shared = SharedBasis([self], [range(m)])
+        active = [i for i in range(m) if sets_t[i] > 1]
+        self._active = np.array(active, dtype=np.intp)
+        self._segments = self._shared._segs[0]
 
     # -- basis -----------------------------------------------------------------------------------
 
@@ -139,7 +117,7 @@ class FuzzyGrid:
         if x.shape != (self.n_inputs,):
             raise ValueError(f"FuzzyGrid.memberships: expected an input of shape ({self.n_inputs},), got {x.shape}")
         if self._active.size:
-            nu = self._nu(x)
+            nu = self._shared.memberships(x)
         out, j = [], 0
         for k in self.sets:
             if k == 1:
@@ -149,22 +127,6 @@ class FuzzyGrid:
                 out.append(nu[a:b].copy())
                 j += 1
         return out
-
-    def _nu(self, x: np.ndarray) -> np.ndarray:
-        """Flat normalised memberships of the active inputs, into the work array (no copy)."""
-        z = x[self._xidx]  # one entry per set: its input's value
-        np.maximum(z, self._zlo, out=z)
-        np.minimum(z, self._zhi, out=z)
-        z -= self._cflat
-        z *= self._inv_sflat
-        z *= z
-        # Normalised memberships are unchanged by a common factor per input: shift each input's
-        # exponents so its nearest set has exp(0) = 1, and no input can underflow to 0/0.
-        z -= np.minimum.reduceat(z, self._starts)[self._idx]
-        np.negative(z, out=z)
-        np.exp(z, out=z)
-        sums = np.add.reduceat(z, self._starts)
-        return np.divide(z, sums[self._idx], out=self._z)
 
     def basis(self, x: Sequence[float], out: np.ndarray | None = None) -> np.ndarray:
         """The fuzzy basis xi(x), (R,): separable evaluation (outer products of per-input memberships).
@@ -186,11 +148,7 @@ class FuzzyGrid:
         x must be a float (m,) array (not checked).  The returned array is overwritten by the next
         evaluation of this system: use it (or copy it) before then, never write to it.
         """
-        if self._active.size:
-            self._nu(x)
-        for lhs, rhs, dest in self._steps:
-            np.multiply(lhs, rhs, out=dest)
-        return self._xi
+        return self._shared.evaluate(x)[0]
 
     def basis_batch(self, xs: np.ndarray) -> np.ndarray:
         """xi at many inputs: xs (N, m) -> (N, R), separable form, vectorised over the points."""
@@ -309,6 +267,7 @@ class SharedBasis:
         self._starts = np.concatenate(([0], np.cumsum(ks)[:-1])).astype(np.intp) if ks else np.zeros(0, np.intp)
         self._z = np.zeros(pos)
         self._steps: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._segs = seg_of
         xis = []
         for segs in seg_of:
             if not segs:
@@ -324,20 +283,28 @@ class SharedBasis:
         #: The bases, one (R_g,) view per grid, rewritten by each :meth:`evaluate`; never write to them.
         self.xi = tuple(xis)
 
+    def memberships(self, x: np.ndarray) -> np.ndarray:
+        """Flat normalised memberships nu of every active input of every grid at x, in the work array (no copy).
+
+        Each input is clipped to CLIP_SPACINGS set spacings beyond its outer centres, and its exponents are
+        shifted so that its nearest set has exp(0) = 1 (the ratio nu is unchanged, and nothing underflows to 0/0).
+        """
+        z = x[self._xidx]  # one entry per set: its input's value
+        np.maximum(z, self._zlo, out=z)
+        np.minimum(z, self._zhi, out=z)
+        z -= self._cflat
+        z *= self._inv
+        z *= z
+        z -= np.minimum.reduceat(z, self._starts)[self._idx]
+        np.negative(z, out=z)
+        np.exp(z, out=z)
+        sums = np.add.reduceat(z, self._starts)
+        return np.divide(z, sums[self._idx], out=self._z)
+
     def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
         """Evaluate every grid's basis at the shared input x (float array, not checked); returns :attr:`xi`."""
         if self._z.size:
-            z = x[self._xidx]
-            np.maximum(z, self._zlo, out=z)
-            np.minimum(z, self._zhi, out=z)
-            z -= self._cflat
-            z *= self._inv
-            z *= z
-            z -= np.minimum.reduceat(z, self._starts)[self._idx]  # no underflow (see FuzzyGrid._nu)
-            np.negative(z, out=z)
-            np.exp(z, out=z)
-            sums = np.add.reduceat(z, self._starts)
-            np.divide(z, sums[self._idx], out=self._z)
+            self.memberships(x)
         for lhs, rhs, dest in self._steps:
             np.multiply(lhs, rhs, out=dest)
         return self.xi

@@ -16,12 +16,12 @@ make; default 0 keeps eq. 4.2 as printed.
 
 from __future__ import annotations
 
-import math
 from typing import Any, ClassVar
 
 import numpy as np
 
 from tt3000.controllers.base import ArmInfo, ControllerBase, JointState, Param, Reference
+from tt3000.controllers.linalg import eig_sym2
 
 
 class ComputedTorque(ControllerBase):
@@ -66,7 +66,7 @@ class ComputedTorque(ControllerBase):
 def _eigen_floor(M: np.ndarray, floor: float) -> np.ndarray:
     """The symmetric 2x2 M with its eigenvalues raised to at least floor (same eigenvectors), closed form."""
     a, b, d = float(M[0, 0]), float(M[0, 1]), float(M[1, 1])
-    half_tr, r = 0.5 * (a + d), math.hypot(0.5 * (a - d), b)
+    half_tr, r = eig_sym2(a, b, d)
     lo, hi = half_tr - r, half_tr + r
     if lo >= floor:
         return M

@@ -25,6 +25,7 @@ from tt3000.controllers.base import (
     Reference,
 )
 from tt3000.controllers.fuzzy import FuzzyGrid, SharedBasis
+from tt3000.controllers.linalg import eig_sym2
 
 __all__ = ["IAFC", "DesignerModel", "lyapunov_P"]
 
@@ -32,11 +33,10 @@ __all__ = ["IAFC", "DesignerModel", "lyapunov_P"]
 # -- designer model: eq. 4.2 made physical ------------------------------------------------------------
 
 
-def _eig2(a: np.ndarray, b: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Eigenvalues (low, high) of symmetric 2 x 2 matrices [[a, b], [b, d]] (vectorised)."""
-    half = 0.5 * (a + d)
-    r = np.sqrt((0.5 * (a - d)) ** 2 + b * b)
-    return half - r, half + r
+def _eig2(a: np.ndarray, b: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Symmetric 2 x 2 matrices [[a, b], [b, d]]: (mean of the eigenvalues, half their gap, the smallest)."""
+    half, r = eig_sym2(a, b, d)
+    return half, r, half - r
 
 
 def _least_armature(M: np.ndarray, lam: float) -> tuple[float, float]:
@@ -349,9 +349,7 @@ class IAFC(ControllerBase):
         T = flat if idx is None else flat[:, idx]
         a, d = T[0], T[3]
         b = 0.5 * (T[1] + T[2])
-        half = 0.5 * (a + d)
-        r = np.hypot(0.5 * (a - d), b)
-        lo = half - r
+        half, r, lo = _eig2(a, b, d)
         bad = lo < eps
         if not bad.any():
             return False, lo
@@ -375,9 +373,7 @@ class IAFC(ControllerBase):
         else:
             flat[:, idx] += corr
             T = flat[:, idx]
-        a, d = T[0], T[3]
-        b = 0.5 * (T[1] + T[2])
-        return True, 0.5 * (a + d) - np.hypot(0.5 * (a - d), b)
+        return True, _eig2(T[0], 0.5 * (T[1] + T[2]), T[3])[2]
 
     def _project_g(self, phi_g: np.ndarray) -> None:
         """Put phi_g into the constraint set (every sym(Theta_l) >= g_floor I, |phi_g,i| <= M_g), in place."""
@@ -440,7 +436,7 @@ class IAFC(ControllerBase):
         a = self.phi_g[0, 0]
         d = self.phi_g[1, 1]
         b = 0.5 * (self.phi_g[0, 1] + self.phi_g[1, 0])
-        self._slack_l = _eig2(a, b, d)[0] - self.g_floor
+        self._slack_l = _eig2(a, b, d)[2] - self.g_floor
         self._since_sync = 0
 
     def _zero_tel(self) -> None:

@@ -30,6 +30,8 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
+from tt3000.controllers.kinds import PARAM_KINDS, check_kind
+
 __all__ = [
     "API_VERSION",
     "ArmInfo",
@@ -301,7 +303,8 @@ class Param:
 
     default: the value used when the parameter is not given.
     doc: one line, with the unit.
-    kind: "float", "int", "bool", "str", "vector" (a number or one per joint) or "list" (numbers, any length).
+    kind: "float", "int", "bool", "str", "vector" (a number or one per joint) or "list" (numbers, any length);
+    the names of :mod:`tt3000.controllers.kinds`, shared with the scenario's keys.
     low, high: allowed closed range for numbers (None: unbounded).  For "vector" each entry.
     choices: allowed values of a "str" parameter.
     tune: (low, high) search range for ``tt3000 tune`` (log-uniform when both > 0), or None if not tuned.
@@ -314,6 +317,12 @@ class Param:
     high: float | None = None
     choices: tuple[str, ...] | None = None
     tune: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        try:
+            check_kind(self.kind, PARAM_KINDS, "Param")
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
 
     def coerce(self, name: str, value: Any) -> Any:
         """Check and convert a value; raise ConfigError naming the parameter and what is allowed."""
@@ -349,7 +358,7 @@ class Param:
             for v in vals:
                 self._check_range(name, v)
             return vals[0] if (kind == "vector" and len(vals) == 1) else vals
-        raise ConfigError(f"parameter '{name}': unknown kind {kind!r} in its declaration")
+        raise AssertionError(kind)  # __post_init__ admits PARAM_KINDS only
 
     @staticmethod
     def _number(name: str, value: Any) -> float:

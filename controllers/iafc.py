@@ -33,12 +33,6 @@ __all__ = ["IAFC", "DesignerModel", "lyapunov_P"]
 # -- designer model: eq. 4.2 made physical ------------------------------------------------------------
 
 
-def _eig2(a: np.ndarray, b: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Symmetric 2 x 2 matrices [[a, b], [b, d]]: (mean of the eigenvalues, half their gap, the smallest)."""
-    half, r = eig_sym2(a, b, d)
-    return half, r, half - r
-
-
 def _least_armature(M: np.ndarray, lam: float) -> tuple[float, float]:
     """J1, J2 >= 0 of least sum with lambda_min(M + diag(J1, J2)) >= lam at every point; M (N, 2, 2)."""
     m11, m12, m22 = M[:, 0, 0], M[:, 0, 1], M[:, 1, 1]
@@ -349,7 +343,8 @@ class IAFC(ControllerBase):
         T = flat if idx is None else flat[:, idx]
         a, d = T[0], T[3]
         b = 0.5 * (T[1] + T[2])
-        half, r, lo = _eig2(a, b, d)
+        half, r = eig_sym2(a, b, d)
+        lo = half - r
         bad = lo < eps
         if not bad.any():
             return False, lo
@@ -373,7 +368,8 @@ class IAFC(ControllerBase):
         else:
             flat[:, idx] += corr
             T = flat[:, idx]
-        return True, _eig2(T[0], 0.5 * (T[1] + T[2]), T[3])[2]
+        half, r = eig_sym2(T[0], 0.5 * (T[1] + T[2]), T[3])
+        return True, half - r
 
     def _project_g(self, phi_g: np.ndarray) -> None:
         """Put phi_g into the constraint set (every sym(Theta_l) >= g_floor I, |phi_g,i| <= M_g), in place."""
@@ -436,7 +432,8 @@ class IAFC(ControllerBase):
         a = self.phi_g[0, 0]
         d = self.phi_g[1, 1]
         b = 0.5 * (self.phi_g[0, 1] + self.phi_g[1, 0])
-        self._slack_l = _eig2(a, b, d)[2] - self.g_floor
+        half, r = eig_sym2(a, b, d)
+        self._slack_l = (half - r) - self.g_floor
         self._since_sync = 0
 
     def _zero_tel(self) -> None:

@@ -204,12 +204,18 @@ def test_arm_info_n_is_the_number_of_joints():
     (Param(1.0, "", kind="vector"), "a", "parameter 'x': expected a number, got 'a'"),
     (Param((1.0,), "", kind="list"), [], "parameter 'x': expected a non-empty list of numbers"),
     (Param((1.0,), "", kind="list"), 2.0, "parameter 'x': expected a list of numbers, got 2.0"),
-    (Param(1.0, "", kind="matrix"), 2.0, "parameter 'x': unknown kind 'matrix' in its declaration"),
 ])
 def test_param_coerce_messages(param, value, want):
     with pytest.raises(ConfigError) as e:
         param.coerce("x", value)
     assert message(e) == want
+
+
+def test_a_param_of_an_unknown_kind_is_refused_when_declared():
+    with pytest.raises(ConfigError) as e:
+        Param(1.0, "", kind="matrix")
+    assert message(e) == ("Param: unknown kind 'matrix' in its declaration; one of float, int, bool, str, vector, "
+                          "list")
 
 
 def test_param_coerce_values():
@@ -312,3 +318,17 @@ def test_a_bad_element_of_a_vector_or_list_parameter_is_reported_under_the_param
     with pytest.raises(ConfigError) as exc:
         p.coerce("gains_of_joints", value)
     assert str(exc.value).startswith("parameter 'gains_of_joints': expected a")
+
+
+def test_parameters_and_scenario_keys_share_one_vocabulary_of_kinds():
+    """Param and the scenario's Key name their kinds from controllers.kinds, and refuse any other name."""
+    from tt3000.controllers.kinds import KEY_KINDS, KINDS, PARAM_KINDS
+    from tt3000.runner.config.scenario import SCHEMA, Key
+
+    assert set(PARAM_KINDS) <= set(KINDS) and set(KEY_KINDS) <= set(KINDS)
+    assert {k.kind for k in SCHEMA} <= set(KEY_KINDS)
+    assert {"vector", "str"} <= set(PARAM_KINDS) & {k.kind for k in SCHEMA}  # the per-joint and string kinds: one name
+    with pytest.raises(ValueError, match=r"scenario key 'plant.x': unknown kind 'vec' in its declaration"):
+        Key("plant", "x", "vec", [1.0, 1.0], "", "")
+    with pytest.raises(ValueError, match="choices need the kind 'str'"):
+        Key("", "x", "int", 1, "", "", choices=("a",))

@@ -326,9 +326,9 @@ def test_every_key_states_an_upper_bound():
     from tt3000.runner.config.scenario import SCHEMA
 
     for k in SCHEMA:
-        if k.kind in ("str",):
+        if k.kind == "str" and not k.choices:
             assert k.max_len > 0, k.dotted
-        elif k.kind != "choice":
+        elif k.kind != "str":
             assert k.low is not None and k.high is not None and k.high < float("inf"), k.dotted
             assert "<=" in k.allowed() or "in [" in k.allowed(), k.dotted
 

@@ -27,7 +27,7 @@ import numpy as np
 import pytest
 
 from tt3000.controllers.base import ConfigError, ControllerError, JointState, Reference
-from tt3000.controllers.iafc import IAFC, DesignerModel, _eig2, _least_armature, lyapunov_P
+from tt3000.controllers.iafc import IAFC, DesignerModel, _least_armature, lyapunov_P
 from tt3000.runner.cli.app import main
 from tt3000.runner.config.errors import RegistryError
 from tt3000.runner.config.registry import instantiate, resolve
@@ -717,15 +717,6 @@ def step(c, q, qd, e, ed, qdd_m=(0.0, 0.0), dt=1e-3, reset=True):
 
 
 # -- helpers of the module ----------------------------------------------------------------------------
-
-
-def test_eig2_against_numpy():
-    rng = np.random.default_rng(1)
-    a, b, d = rng.normal(size=(3, 50))
-    lo, hi = _eig2(a, b, d)
-    w = np.linalg.eigvalsh(np.stack([np.stack([a, b], -1), np.stack([b, d], -1)], -2))
-    np.testing.assert_allclose(lo, w[:, 0], atol=1e-12)
-    np.testing.assert_allclose(hi, w[:, 1], atol=1e-12)
 
 
 def test_lyapunov_P_per_joint_blocks():

@@ -89,7 +89,7 @@ def in_range(k):
     """Values a key accepts (mostly), from its declared range: what reaches the cross-key checks."""
     lo = -1e6 if k.low is None else k.low
     hi = 1e6 if k.high is None else k.high
-    if k.kind == "choice":
+    if k.choices:
         return st.sampled_from(k.choices)
     if k.kind == "str":
         return st.text(max_size=min(k.max_len, 30))
@@ -98,7 +98,7 @@ def in_range(k):
     one = st.floats(lo, hi, allow_nan=False)
     if k.kind == "float":
         return one
-    if k.kind == "vec":
+    if k.kind == "vector":
         return st.one_of(one, st.lists(one, min_size=2, max_size=2))
     if k.kind == "vec3":
         return st.lists(one, min_size=3, max_size=3)

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from tt3000 import models
+from tt3000.controllers.kinds import KEY_KINDS, check_kind
 from tt3000.runner.config.errors import FileFormatError, ScenarioError
 from tt3000.runner.config.files import read_toml
 
@@ -46,8 +47,9 @@ def _ranges_text() -> str:
 class Key:
     """One scenario key: section ("" for the top level), name, kind, default, unit, range, meaning.
 
-    kind: "str", "choice" (one of ``choices``), "int", "float", "vec" (one number per joint, or one
-    number for all), "vec3" (x, y, z) or "schedule" (a list of [time s, mass kg] pairs).
+    kind: "str" (one of ``choices`` where it has some), "int", "float", "vector" (one number per joint, or
+    one number for all), "vec3" (x, y, z) or "schedule" (a list of [time s, mass kg] pairs): the names of
+    :mod:`tt3000.controllers.kinds`, shared with the controllers' parameters.
     low, high: the closed range of every number of the key (None: no bound on that side);
     ``open_low``: the low bound itself is excluded.  ``inf_ok``: +inf is allowed (means "off").
     """
@@ -65,13 +67,18 @@ class Key:
     choices: tuple[str, ...] = ()
     max_len: int = 0
 
+    def __post_init__(self) -> None:
+        check_kind(self.kind, KEY_KINDS, f"scenario key '{self.dotted}'")
+        if self.choices and self.kind != "str":
+            raise ValueError(f"scenario key '{self.dotted}': choices need the kind 'str', not {self.kind!r}")
+
     @property
     def dotted(self) -> str:
         return f"{self.section}.{self.name}" if self.section else self.name
 
     def allowed(self) -> str:
         """What the key accepts, in words (used in error messages and the README table)."""
-        if self.kind == "choice":
+        if self.choices:
             return "one of " + ", ".join(self.choices)
         if self.kind == "str":
             return f"a string of at most {self.max_len} printable characters"
@@ -83,9 +90,9 @@ class Key:
         hi = "" if self.high is None else "<= " + fmt.format(self.high)
         rng = " and ".join(x for x in (lo, hi) if x)
         extra = " (inf = off)" if self.inf_ok else ""
-        what = {"int": "an integer", "float": "a number", "vec": "one number per joint (or one for all)",
+        what = {"int": "an integer", "float": "a number", "vector": "one number per joint (or one for all)",
                 "vec3": "3 numbers (x, y, z)", "schedule": "[[time_s, mass_kg], ...] pairs"}[self.kind]
-        return f"{what}{', each ' if self.kind in ('vec', 'vec3') else ' '}{rng}{extra}".strip()
+        return f"{what}{', each ' if self.kind in ('vector', 'vec3') else ' '}{rng}{extra}".strip()
 
 
 _K = Key
@@ -97,20 +104,20 @@ SCHEMA: tuple[Key, ...] = (
     _K("", "duration", "float", 10.0, "s", "length of the run", low=0.0, high=3600.0, open_low=True),
     _K("", "sim_dt", "float", 0.001, "s", "physics step", low=1e-5, high=0.01),
     _K("", "control_dt", "float", 0.001, "s", "control period, a whole multiple of sim_dt", low=1e-5, high=1.0),
-    _K("", "integrator", "choice", "RK4", "", "MuJoCo's integrator (RK4 at 1 kHz is converged to < 0.1 % on paper; Euler needs a far smaller "
+    _K("", "integrator", "str", "RK4", "", "MuJoCo's integrator (RK4 at 1 kHz is converged to < 0.1 % on paper; Euler needs a far smaller "
        "step)",
        choices=INTEGRATORS),
     _K("", "seed", "int", 0, "", "seeds all randomness (sensor noise)", low=0, high=2**63 - 1),
-    _K("", "q0", "vec", [0.5, 1.0], "rad", "initial joint positions, inside the joint ranges "
+    _K("", "q0", "vector", [0.5, 1.0], "rad", "initial joint positions, inside the joint ranges "
        f"({_ranges_text()}: the model has hard stops there)", low=-math.pi, high=math.pi),
-    _K("", "qd0", "vec", [0.0, 0.0], "rad/s", "initial joint velocities, |qd0| <= max_velocity", low=-1000.0, high=1000.0),
+    _K("", "qd0", "vector", [0.0, 0.0], "rad/s", "initial joint velocities, |qd0| <= max_velocity", low=-1000.0, high=1000.0),
     _K("", "max_velocity", "float", 50.0, "rad/s", "divergence bound on |qd| (a run whose |qd| exceeds it is stopped as diverged)", low=0.0, high=1000.0, open_low=True),
-    _K("reference", "kind", "choice", "cosine", "", "cosine: q_m = amplitude (1 - cos 2 pi f t); hold: q_m = q0",
+    _K("reference", "kind", "str", "cosine", "", "cosine: q_m = amplitude (1 - cos 2 pi f t); hold: q_m = q0",
        choices=REFERENCE_KINDS),
-    _K("reference", "amplitude_deg", "vec", [30.0, 45.0], "deg", "cosine amplitude (q_m spans 0 .. 2 x amplitude, which "
+    _K("reference", "amplitude_deg", "vector", [30.0, 45.0], "deg", "cosine amplitude (q_m spans 0 .. 2 x amplitude, which "
        "must stay inside the joint ranges)", low=-180.0, high=180.0),
     _K("reference", "frequency_hz", "float", 1.0, "Hz", "cosine frequency", low=0.0, high=100.0, open_low=True),
-    _K("disturbance", "amplitude", "vec", [100.0, 100.0], "N m", "tau_d = amplitude sin(2 pi f t + phase), a plant force",
+    _K("disturbance", "amplitude", "vector", [100.0, 100.0], "N m", "tau_d = amplitude sin(2 pi f t + phase), a plant force",
        low=-1e4, high=1e4),
     _K("disturbance", "frequency_hz", "float", 1.0, "Hz", "disturbance frequency", low=0.0, high=1000.0),
     _K("disturbance", "phase_deg", "float", 0.0, "deg", "disturbance phase", low=-360.0, high=360.0),
@@ -119,12 +126,12 @@ SCHEMA: tuple[Key, ...] = (
     _K("payload", "offset", "vec3", [0.0, 0.0, 0.0], "m", "load centre relative to the tool site (position uncertainty)", low=-0.5, high=0.5),
     _K("payload", "radius", "float", 0.04, "m", "the load is a solid sphere of this radius", low=0.0, high=0.5,
        open_low=True),
-    _K("noise", "q_std", "vec", [0.0, 0.0], "rad", "Gaussian noise on the measured q (seeded)", low=0.0, high=1.0),
-    _K("noise", "qd_std", "vec", [0.0, 0.0], "rad/s", "Gaussian noise on the measured qd (seeded)", low=0.0, high=100.0),
-    _K("limits", "torque", "vec", [math.inf, math.inf], "N m", "torque saturation of the commanded torque (default: none)",
+    _K("noise", "q_std", "vector", [0.0, 0.0], "rad", "Gaussian noise on the measured q (seeded)", low=0.0, high=1.0),
+    _K("noise", "qd_std", "vector", [0.0, 0.0], "rad/s", "Gaussian noise on the measured qd (seeded)", low=0.0, high=100.0),
+    _K("limits", "torque", "vector", [math.inf, math.inf], "N m", "torque saturation of the commanded torque (default: none)",
        low=0.0, high=1e5, open_low=True, inf_ok=True),
     _K("limits", "control_delay", "int", 0, "periods", "control periods between sampling and applying the torque", low=0, high=1000),
-    _K("plant", "friction_scale", "vec", [1.0, 1.0], "", "multiplies the plant's friction (all four coefficients)",
+    _K("plant", "friction_scale", "vector", [1.0, 1.0], "", "multiplies the plant's friction (all four coefficients)",
        low=0.0, high=10.0),
     _K("plant", "link1_inertia_scale", "float", 1.0, "", "multiplies link 1's true inertia (the controllers' "
        "nominal knowledge stays)",
@@ -295,12 +302,12 @@ def _number(k: Key, v: float, where: str) -> float:
 def _coerce(k: Key, value: Any) -> Any:
     """Type and range of one key's value (cross-key rules are in :func:`_check`)."""
     key = k.dotted
-    if k.kind in ("str", "choice"):
+    if k.kind == "str":
         if not isinstance(value, str):
             raise ScenarioError(f"key '{key}': expected a string, got {_short(value)}")
-        if k.kind == "choice" and value not in k.choices:
+        if k.choices and value not in k.choices:
             raise ScenarioError(f"key '{key}': {value[:40]!r} is not allowed; expected {k.allowed()}")
-        if k.kind == "str" and len(value) > k.max_len:
+        if not k.choices and len(value) > k.max_len:
             raise ScenarioError(f"key '{key}': {len(value)} characters; expected {k.allowed()}")
         # Names land in tables, directory names and CSV cells: printable text only (a description
         # may also break lines).
@@ -318,12 +325,12 @@ def _coerce(k: Key, value: Any) -> Any:
         if not _is_number(value):
             raise ScenarioError(f"key '{key}': expected a number, got {_short(value)}")
         return _number(k, value, "")
-    if k.kind in ("vec", "vec3"):
-        n = N_JOINTS if k.kind == "vec" else 3
-        if k.kind == "vec" and _is_number(value):
+    if k.kind in ("vector", "vec3"):
+        n = N_JOINTS if k.kind == "vector" else 3
+        if k.kind == "vector" and _is_number(value):
             value = [value] * n
         if not isinstance(value, list) or len(value) != n or not all(_is_number(v) for v in value):
-            what = f"{n} numbers (one per joint) or one number for all" if k.kind == "vec" else f"{n} numbers (x, y, z)"
+            what = f"{n} numbers (one per joint) or one number for all" if k.kind == "vector" else f"{n} numbers (x, y, z)"
             raise ScenarioError(f"key '{key}': expected {what}, got {_short(value)}")
         return [_number(k, v, f"entry {i} = " if n > 1 else "") for i, v in enumerate(value)]
     if k.kind == "schedule":

@@ -177,11 +177,12 @@ def test_a_200_kb_cell_is_read(good_index, tmp_path, capsys):
 
 
 def test_an_index_row_keeps_a_long_message_short(tmp_path):
+    from tt3000.runner.execute.task import Task
     from tt3000.runner.studies.index import MAX_MESSAGE, index_rows, read_index, write_index
 
-    task = {"run_id": "r", "entry": "e", "case": "c", "label": "e", "controller": "pd", "params": {},
-            "scenario_name": "c", "scenario_source": "c", "group": "other", "scenario": {}, "overrides": {},
-            "replicate": 0, "seed": 1, "param_point": {}, "set_point": {}, "identity": {"x": 1}}
+    task = Task("r", "pd", {}, {}, "c", "c", identity={"x": 1},
+                study={"entry": "e", "case": "c", "label": "e", "group": "other", "overrides": {}, "replicate": 0,
+                       "seed": 1, "param_point": {}, "set_point": {}})
     d = tmp_path / "runs" / "r"
     d.mkdir(parents=True)
     (d / "run.json").write_text(json.dumps({"identity": {"x": 1}}))

@@ -71,7 +71,7 @@ def test_small_sweep_writes_runs_and_index(serial_sweep):
 
 def test_seed_rule(serial_sweep):
     _out, outcome = serial_sweep
-    seeds = {(t["label"], t["scenario_name"], t["replicate"]): t["seed"] for t in outcome.tasks}
+    seeds = {(t.study["label"], t.scenario_name, t.study["replicate"]): t.study["seed"] for t in outcome.tasks}
     for scen in ("suite-nominal", "suite-noise-high"):
         for rep in (0, 1):
             # Common random numbers: every controller meets the same noise on a scenario and replicate.
@@ -79,10 +79,10 @@ def test_seed_rule(serial_sweep):
         assert seeds[("pd", scen, 0)] != seeds[("pd", scen, 1)]
     assert seeds[("pd", "suite-nominal", 0)] != seeds[("pd", "suite-noise-high", 0)]
     other = plan(small_spec(master_seed=8))
-    assert {t["seed"] for t in other}.isdisjoint(set(seeds.values()))
-    assert [t["seed"] for t in plan(small_spec())] == [t["seed"] for t in outcome.tasks]  # a pure function
+    assert {t.study["seed"] for t in other}.isdisjoint(set(seeds.values()))
+    assert [t.study["seed"] for t in plan(small_spec())] == [t.study["seed"] for t in outcome.tasks]  # a pure function
     literal = plan(small_spec(seed_rule="literal"))
-    assert sorted({t["seed"] for t in literal}) == [0, 1]
+    assert sorted({t.study["seed"] for t in literal}) == [0, 1]
 
 
 def test_two_workers_give_the_identical_index(serial_sweep, tmp_path):
@@ -92,7 +92,7 @@ def test_two_workers_give_the_identical_index(serial_sweep, tmp_path):
     assert outcome.ran == 8
     assert (out2 / "index.csv").read_bytes() == (out1 / "index.csv").read_bytes()
     for t in outcome.tasks:
-        d1, d2 = out1 / "runs" / t["run_id"], out2 / "runs" / t["run_id"]
+        d1, d2 = out1 / "runs" / t.run_id, out2 / "runs" / t.run_id
         assert metrics_without_timing(d1) == metrics_without_timing(d2)
         assert (d1 / "timeseries.parquet").read_bytes() == (d2 / "timeseries.parquet").read_bytes()
 
@@ -106,7 +106,7 @@ def test_resume_skips_finished_runs_and_redoes_the_rest(serial_sweep, tmp_path):
     again = run_sweep(small_spec(), out, workers=1, progress=False)
     assert again.ran == 0 and again.skipped == 8
     runs = out / "runs"
-    ids = [t["run_id"] for t in first.tasks]
+    ids = [t.run_id for t in first.tasks]
     (runs / ids[0] / "metrics.json").unlink()  # an unfinished run
     spec_path = runs / ids[1] / "run.json"  # a directory from a different spec
     stored = json.loads(spec_path.read_text())
@@ -381,7 +381,7 @@ def test_a_damaged_run_directory_is_redone_not_a_crash(serial_sweep, tmp_path, r
     src, first = serial_sweep
     out = tmp_path / "damaged"
     shutil.copytree(src, out)
-    d = out / "runs" / first.tasks[0]["run_id"]
+    d = out / "runs" / first.tasks[0].run_id
     if run_json is not None:
         (d / "run.json").write_text(run_json)
     if metrics_json is not None:

@@ -111,7 +111,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(f"{len(tasks)} runs ({len(spec.controllers)} controllers, {len(spec.scenarios)} scenarios, "
               f"{len(spec.seeds)} replicates, grids included)")
         for t in tasks[:10]:
-            print(f"  {t['entry']} on {t['case']}, replicate {t['replicate']}: seed {t['seed']}, {t['run_id']}")
+            print(f"  {t.study['entry']} on {t.study['case']}, replicate {t.study['replicate']}: seed {t.study['seed']}, "
+                  f"{t.run_id}")
         if len(tasks) > 10:
             print(f"  ... and {len(tasks) - 10} more")
         print_next("the same command without --dry-run")

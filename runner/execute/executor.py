@@ -16,7 +16,7 @@ from typing import Any
 from tt3000.runner.config.errors import InputError
 from tt3000.runner.config.files import write_json
 from tt3000.runner.execute.pool import WorkerPool
-from tt3000.runner.execute.task import Backend, execute_task, failed_metrics, write_files, write_run_spec
+from tt3000.runner.execute.task import Backend, Task, execute_task, failed_metrics, write_files, write_run_spec
 
 BACKENDS = ("local", "dask")
 
@@ -24,7 +24,7 @@ BACKENDS = ("local", "dask")
 class SerialBackend(Backend):
     """Every run in this process, one after the other (no isolation: a plug-in's os._exit ends it all)."""
 
-    def results(self, tasks: list[dict[str, Any]], out_root: str | None) -> Iterator[dict[str, Any]]:
+    def results(self, tasks: list[Task], out_root: str | None) -> Iterator[dict[str, Any]]:
         for t in tasks:
             yield execute_task(t, out_root)
 
@@ -49,12 +49,12 @@ class DaskBackend(Backend):
             self.client = Client(self._cluster)
         self._futures: list[Any] = []
 
-    def results(self, tasks: list[dict[str, Any]], out_root: str | None) -> Iterator[dict[str, Any]]:
+    def results(self, tasks: list[Task], out_root: str | None) -> Iterator[dict[str, Any]]:
         from dask.distributed import as_completed
 
         nonce = f"{os.getpid()}-{time.time_ns()}"
         files = out_root is not None  # the run's files come back to this process, which writes them
-        futs = [self.client.submit(execute_task, t, None, files, key=f"tt3000-{t['run_id']}-{nonce}", pure=False)
+        futs = [self.client.submit(execute_task, t, None, files, key=f"tt3000-{t.run_id}-{nonce}", pure=False)
                 for t in tasks]
         self._futures = futs
         by_key = {f.key: t for f, t in zip(futs, tasks)}
@@ -64,7 +64,7 @@ class DaskBackend(Backend):
                 try:
                     res = fut.result()
                 except Exception as exc:  # noqa: BLE001 - a lost worker or a serialisation error
-                    res = {"run_id": t["run_id"], "status": "failed", "crashed": True,
+                    res = {"run_id": t.run_id, "status": "failed", "crashed": True,
                            "message": f"dask could not run it: {type(exc).__name__}: {exc}"}
                 yield res
         except BaseException:
@@ -120,12 +120,12 @@ def make_executor(backend: str, workers: int, address: str | None = None) -> Bac
     return WorkerPool(workers)
 
 
-def run_tasks(tasks: list[dict[str, Any]], out_root: str | Path | None, executor: Backend,
+def run_tasks(tasks: list[Task], out_root: str | Path | None, executor: Backend,
               on_result: Any = None) -> list[dict[str, Any]]:
     """Every task through ``executor``; results in task order.  A crashed run is recorded as failed
     (its metrics.json written) like any other.  ``on_result(result)`` is called as each finishes."""
     root = Path(out_root) if out_root is not None else None
-    by_id = {t["run_id"]: t for t in tasks}
+    by_id = {t.run_id: t for t in tasks}
     done: dict[str, dict[str, Any]] = {}
     for res in executor.results(tasks, str(root) if root is not None else None):
         task = by_id[res["run_id"]]
@@ -140,4 +140,4 @@ def run_tasks(tasks: list[dict[str, Any]], out_root: str | Path | None, executor
         done[res["run_id"]] = res
         if on_result is not None:
             on_result(res)
-    return [done[t["run_id"]] for t in tasks]
+    return [done[t.run_id] for t in tasks]

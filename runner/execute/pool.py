@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from tt3000.runner.config.files import write_json
-from tt3000.runner.execute.task import RUN_SPEC, Backend, execute_task, failed_metrics, write_run_spec
+from tt3000.runner.execute.task import RUN_SPEC, Backend, Task, execute_task, failed_metrics, write_run_spec
 
 #: Seconds a worker may take from a task to the start of its run (construct, configure) before it is
 #: ended as stuck; generous: configuring a controller takes well under a second.
@@ -47,11 +47,11 @@ GRACE_S = 5.0
 LOG_DIR = ".partial"
 
 
-def update_limit(task: dict[str, Any]) -> float:
+def update_limit(task: Task) -> float:
     """The wall-clock limit of one plug-in call in this task, as the in-process watchdog applies it."""
     from tt3000.runner.sim.loop import UPDATE_TIMEOUT_MIN_S, UPDATE_TIMEOUT_PERIODS
 
-    dt = float(task["scenario"].get("control_dt", 0.001))
+    dt = float(task.scenario.get("control_dt", 0.001))
     return max(UPDATE_TIMEOUT_MIN_S, UPDATE_TIMEOUT_PERIODS * dt)
 
 
@@ -139,13 +139,13 @@ class _Worker:
         self.process = ctx.Process(target=_worker_main, args=(child, os.getpid()), name="tt3000-worker", daemon=True)
         self.process.start()
         child.close()
-        self.task: dict[str, Any] | None = None
+        self.task: Task | None = None
         self.log_dir: Path | None = None
         self.out_root: str | None = None
         self.since = 0.0
         self._state: Any = None
 
-    def send(self, task: dict[str, Any], out_root: str | None, log_dir: Path) -> None:
+    def send(self, task: Task, out_root: str | None, log_dir: Path) -> None:
         self.task, self.out_root, self.log_dir = task, out_root, log_dir
         self.since = time.monotonic()
         self._state = None
@@ -179,12 +179,12 @@ class WorkerPool(Backend):
         self._workers: list[_Worker] = []
         self._tmp: str | None = None
 
-    def _log_dir(self, task: dict[str, Any], out_root: str | None) -> Path:
+    def _log_dir(self, task: Task, out_root: str | None) -> Path:
         if out_root is not None:
-            return Path(out_root) / task["run_id"] / LOG_DIR
+            return Path(out_root) / task.run_id / LOG_DIR
         if self._tmp is None:
             self._tmp = tempfile.mkdtemp(prefix="tt3000-logs-")
-        return Path(self._tmp) / task["run_id"]
+        return Path(self._tmp) / task.run_id
 
     def _stuck(self, w: _Worker) -> str | None:
         """Why worker w must be ended now, or None."""
@@ -201,7 +201,7 @@ class WorkerPool(Backend):
                         f"{update_limit(w.task):g} s (it ignored the watchdog's stop); its process was ended")  # type: ignore[arg-type]
         return None
 
-    def results(self, tasks: list[dict[str, Any]], out_root: str | None) -> Iterator[dict[str, Any]]:
+    def results(self, tasks: list[Task], out_root: str | None) -> Iterator[dict[str, Any]]:
         todo = deque(tasks)
         while len(self._workers) < min(self.n, max(len(tasks), 1)):
             self._workers.append(_Worker(self._ctx))
@@ -291,7 +291,7 @@ class WorkerPool(Backend):
             self._tmp = None
 
 
-def salvage(task: dict[str, Any], out_root: str | None, log_dir: Path, why: str) -> dict[str, Any]:
+def salvage(task: Task, out_root: str | None, log_dir: Path, why: str) -> dict[str, Any]:
     """The result of a run whose worker died or was ended: failed, naming the controller, its rows kept."""
     from tt3000.runner.config.scenario import from_dict
     from tt3000.runner.results.metrics import run_metrics
@@ -300,10 +300,10 @@ def salvage(task: dict[str, Any], out_root: str | None, log_dir: Path, why: str)
     from tt3000.runner.sim.result import SimResult
     from tt3000.runner.sim.runlog import RunLog
 
-    message = f"controller '{task['controller']}': {why}"
+    message = f"controller '{task.controller}': {why}"
     log = RunLog.open(log_dir)
     try:
-        scenario = from_dict(task["scenario"], task.get("scenario_source", "<task>"))
+        scenario = from_dict(task.scenario, task.scenario_source)
     except Exception:  # noqa: BLE001 - the task was valid when planned; be safe
         scenario = None
     if log is None or scenario is None or log.rows == 0:
@@ -311,18 +311,18 @@ def salvage(task: dict[str, Any], out_root: str | None, log_dir: Path, why: str)
     else:
         t_end = log.rows * float(scenario.control_dt)
         result = result_of(log, scenario, "failed", message, t_end=t_end if math.isfinite(t_end) else None)
-    metrics = run_metrics(result, scenario, task["controller"]) if scenario is not None else failed_metrics(task, message)
+    metrics = run_metrics(result, scenario, task.controller) if scenario is not None else failed_metrics(task, message)
     metrics["timing"] = {}
     if out_root is not None:
-        d = Path(out_root) / task["run_id"]
-        if "identity" in task and not (d / RUN_SPEC).is_file():
+        d = Path(out_root) / task.run_id
+        if task.identity is not None and not (d / RUN_SPEC).is_file():
             write_run_spec(d, task)
         if result.n_rows:
-            write_timeseries(d, result, bool(task.get("csv")))
+            write_timeseries(d, result, task.csv)
         write_json(d / "metrics.json", metrics)
     shutil.rmtree(log_dir, ignore_errors=True)
-    return {"run_id": task["run_id"], "status": "failed", "message": message, "metrics": metrics, "files": None,
-            "result": result if task.get("keep_result") else None}
+    return {"run_id": task.run_id, "status": "failed", "message": message, "metrics": metrics, "files": None,
+            "result": result if task.keep_result else None}
 
 
 class Interrupted(Exception):
@@ -341,8 +341,7 @@ def run_isolated(controller: str, params: dict[str, Any], scenario: Any, out_dir
     rows kept.  Ctrl-C raises Interrupted, the run having been recorded as failed ("interrupted").
     """
     out_dir = Path(out_dir).resolve()
-    task = {"run_id": out_dir.name, "controller": controller, "params": params, "scenario": scenario.data,
-            "scenario_source": scenario.source, "scenario_name": scenario.name, "record": record, "csv": csv}
+    task = Task.of(out_dir.name, controller, params, scenario, record=record, csv=csv)
     pool = WorkerPool(1)
     try:
         return next(iter(pool.results([task], str(out_dir.parent))))

@@ -13,6 +13,7 @@ from collections.abc import Iterator
 from typing import Any, TextIO
 
 from tt3000.runner.execute.executor import Backend
+from tt3000.runner.execute.task import Task
 
 #: What the line shows: label, runs done/total, bar, status counts, rate, time so far and left.
 BAR_FORMAT = "{desc} {n_fmt}/{total_fmt} |{bar:20}| {counts} | {rate_text} | {elapsed} elapsed, eta {remaining}"
@@ -148,7 +149,7 @@ class _Counted(Backend):
     def __init__(self, inner: Backend, progress: Progress) -> None:
         self.inner, self.progress = inner, progress
 
-    def results(self, tasks: list[dict[str, Any]], out_root: str | None) -> Iterator[dict[str, Any]]:
+    def results(self, tasks: list[Task], out_root: str | None) -> Iterator[dict[str, Any]]:
         for res in self.inner.results(tasks, out_root):
             self.progress.update(res)
             yield res

@@ -1,10 +1,7 @@
 """One task run end to end in whatever process executes it, and the interface every executor has.
 
-A task is a plain dict naming its run and carrying everything a worker needs to build it: ``run_id``
-(also its directory name), ``controller``, ``params``, ``scenario`` (resolved data),
-``scenario_source``, ``scenario_name``, and optionally ``identity`` (a study's run: written to
-run.json, and a rerun starts clean), ``record`` (write recording.rrd), ``csv`` (the time series as
-CSV instead of Parquet) and ``keep_result`` (return the SimResult too).
+A :class:`Task` names its run and carries everything a worker needs to build it.  Every study and
+command builds its runs as Tasks; workers receive them pickled (a local worker's pipe, Dask).
 """
 
 from __future__ import annotations
@@ -15,6 +12,7 @@ import tempfile
 import threading
 import traceback
 from collections.abc import Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -26,21 +24,72 @@ RUN_SPEC = "run.json"
 _RUN_LOCK = threading.Lock()
 
 
-def failed_metrics(task: dict[str, Any], message: str) -> dict[str, Any]:
+@dataclass(frozen=True)
+class Task:
+    """One run to execute.
+
+    run_id: the run's name, also its directory name (no path separator).  controller: a registered name or
+    spec (``pd``, ``module:Class``, ``path/file.py:Class``); params: its parameters.  scenario: the
+    resolved scenario data (``Scenario.data``), scenario_source and scenario_name: where it came from.
+    identity: a study's run only: what identifies it (written to run.json; a rerun starts clean).
+    record: write recording.rrd.  csv: the time series as CSV instead of Parquet.  keep_result: return
+    the SimResult too.  study: the study's own labels of the run (a sweep's entry, case, group, ...), not
+    read by the executor.  Checked when built: a field of the wrong type or an unusable run_id raises
+    ValueError naming the field.
+    """
+
+    run_id: str
+    controller: str
+    params: dict[str, Any]
+    scenario: dict[str, Any]
+    scenario_source: str
+    scenario_name: str
+    identity: dict[str, Any] | None = None
+    record: bool = False
+    csv: bool = False
+    keep_result: bool = False
+    study: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        rid = self.run_id
+        if not isinstance(rid, str) or not rid or rid in (".", "..") or any(c in rid for c in "/\\\0"):
+            raise ValueError(f"Task.run_id: expected a non-empty directory name, got {rid!r}")
+        for name in ("controller", "scenario_source", "scenario_name"):
+            if not isinstance(getattr(self, name), str):
+                raise ValueError(f"Task.{name}: expected a string, got {type(getattr(self, name)).__name__}")
+        if not self.controller:
+            raise ValueError("Task.controller: expected a controller name or spec, got ''")
+        for name in ("params", "scenario", "study"):
+            if not isinstance(getattr(self, name), dict):
+                raise ValueError(f"Task.{name}: expected a dict, got {type(getattr(self, name)).__name__}")
+        if self.identity is not None and not isinstance(self.identity, dict):
+            raise ValueError(f"Task.identity: expected a dict or None, got {type(self.identity).__name__}")
+        for name in ("record", "csv", "keep_result"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"Task.{name}: expected true or false, got {getattr(self, name)!r}")
+
+    @classmethod
+    def of(cls, run_id: str, controller: str, params: dict[str, Any], scenario: Any, **options: Any) -> Task:
+        """The task of a run of this controller on a :class:`~tt3000.runner.config.scenario.Scenario`
+        (its data, source and name); ``options`` are the other fields."""
+        return cls(run_id, controller, params, scenario.data, scenario.source, scenario.name, **options)
+
+
+def failed_metrics(task: Task, message: str) -> dict[str, Any]:
     """metrics.json of a run that could not run to a result."""
     return {
         "status": "failed", "message": message, "t_end": 0.0, "diverged_at": None, "rows": 0,
-        "controller": task["controller"], "scenario": task["scenario_name"],
-        "suite_version": task["scenario"].get("suite_version"), "timing": {},
+        "controller": task.controller, "scenario": task.scenario_name,
+        "suite_version": task.scenario.get("suite_version"), "timing": {},
     }
 
 
-def write_run_spec(out_dir: Path, task: dict[str, Any]) -> None:
+def write_run_spec(out_dir: Path, task: Task) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
-    write_json(out_dir / RUN_SPEC, jsonable({"run_id": task["run_id"], "identity": task["identity"]}))
+    write_json(out_dir / RUN_SPEC, jsonable({"run_id": task.run_id, "identity": task.identity}))
 
 
-def execute_task(task: dict[str, Any], out_root: str | None, return_files: bool = False,
+def execute_task(task: Task, out_root: str | None, return_files: bool = False,
                  log_dir: str | None = None) -> dict[str, Any]:
     """Run one task; never raises for a failing run (KeyboardInterrupt excepted).
 
@@ -56,24 +105,24 @@ def execute_task(task: dict[str, Any], out_root: str | None, return_files: bool 
         tmp = tempfile.mkdtemp(prefix="tt3000-run-") if return_files else None
         try:
             root = tmp if return_files else out_root
-            out_dir = Path(root) / task["run_id"] if root else None
-            if out_dir is not None and "identity" in task:  # a run of a study: a rerun starts clean
+            out_dir = Path(root) / task.run_id if root else None
+            if out_dir is not None and task.identity is not None:  # a run of a study: a rerun starts clean
                 if out_dir.exists():
                     shutil.rmtree(out_dir)
                 write_run_spec(out_dir, task)
             metrics: dict[str, Any]
             result = None
             try:
-                scenario = from_dict(task["scenario"], task["scenario_source"])
-                prep = prepare(task["controller"], task["params"], scenario)
+                scenario = from_dict(task.scenario, task.scenario_source)
+                prep = prepare(task.controller, task.params, scenario)
             except InputError as exc:
                 metrics = failed_metrics(task, f"bad input: {exc}")
             except Exception as exc:  # noqa: BLE001 - a broken plug-in fails its run only
                 metrics = failed_metrics(task, f"preparing the run raised {type(exc).__name__}: {exc}")
             else:
                 try:
-                    result, metrics = execute(prep, out_dir, record=bool(task.get("record")),
-                                              log_dir=Path(log_dir) if log_dir else None, csv=bool(task.get("csv")))
+                    result, metrics = execute(prep, out_dir, record=task.record,
+                                              log_dir=Path(log_dir) if log_dir else None, csv=task.csv)
                 except KeyboardInterrupt:
                     raise
                 except Exception as exc:  # noqa: BLE001
@@ -84,8 +133,8 @@ def execute_task(task: dict[str, Any], out_root: str | None, return_files: bool 
             files = None
             if return_files and out_dir is not None:
                 files = {p.name: p.read_bytes() for p in sorted(out_dir.iterdir()) if p.is_file()}
-            return {"run_id": task["run_id"], "status": metrics["status"], "message": metrics.get("message", ""),
-                    "metrics": metrics, "files": files, "result": result if task.get("keep_result") else None}
+            return {"run_id": task.run_id, "status": metrics["status"], "message": metrics.get("message", ""),
+                    "metrics": metrics, "files": files, "result": result if task.keep_result else None}
         finally:
             if tmp is not None:
                 shutil.rmtree(tmp, ignore_errors=True)
@@ -116,7 +165,7 @@ class Backend:
     workers), or ``crashed = True`` when the run could not be executed at all.
     """
 
-    def results(self, tasks: list[dict[str, Any]], out_root: str | None) -> Iterator[dict[str, Any]]:
+    def results(self, tasks: list[Task], out_root: str | None) -> Iterator[dict[str, Any]]:
         raise NotImplementedError
 
     def close(self) -> None:

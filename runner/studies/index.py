@@ -27,7 +27,7 @@ from typing import Any
 from tt3000.models import JOINTS
 from tt3000.runner.config.errors import FileFormatError
 from tt3000.runner.config.files import NUMBER_TEXT, atomic_write_text, canonical, csv_cell, csv_value, jsonable
-from tt3000.runner.execute.task import RUN_SPEC
+from tt3000.runner.execute.task import RUN_SPEC, Task
 from tt3000.runner.results.metrics import JOINT_METRICS
 
 INDEX_CSV = "index.csv"
@@ -53,9 +53,9 @@ def compact(v: Any) -> str:
     return json.dumps(jsonable(v), separators=(",", ":")) if not isinstance(v, str) else v
 
 
-def done_metrics(out_root: Path, task: dict[str, Any]) -> dict[str, Any] | None:
+def done_metrics(out_root: Path, task: Task) -> dict[str, Any] | None:
     """The run's metrics if it finished and its run.json matches the task's identity; else None."""
-    d = out_root / task["run_id"]
+    d = out_root / task.run_id
     mpath, spath = d / "metrics.json", d / RUN_SPEC
     if not (mpath.is_file() and spath.is_file()):
         return None
@@ -69,7 +69,7 @@ def done_metrics(out_root: Path, task: dict[str, Any]) -> dict[str, Any] | None:
     if metrics.get("status") not in STATUSES or any(not isinstance(metrics.get(j, {}), dict) for j in JOINTS):
         return None
     try:
-        if canonical(stored.get("identity")) != canonical(task["identity"]):
+        if canonical(stored.get("identity")) != canonical(task.identity):
             return None
     except (TypeError, ValueError):
         return None
@@ -91,26 +91,27 @@ def _metric_columns(rows_metrics: list[dict[str, Any]]) -> list[str]:
     return cols
 
 
-def index_rows(tasks: list[dict[str, Any]], out_root: Path) -> list[dict[str, Any]]:
+def index_rows(tasks: list[Task], out_root: Path) -> list[dict[str, Any]]:
     """One row per finished run (plan order): its spec and its metrics, timing excluded."""
     found = [(t, done_metrics(out_root, t)) for t in tasks]
     found = [(t, m) for t, m in found if m is not None]
-    pkeys = sorted({k for t, _ in found for k in t["param_point"]})
-    skeys = sorted({k for t, _ in found for k in t["set_point"]})
+    pkeys = sorted({k for t, _ in found for k in t.study["param_point"]})
+    skeys = sorted({k for t, _ in found for k in t.study["set_point"]})
     mcols = _metric_columns([m for _, m in found])
     rows = []
     for t, m in found:
+        st = t.study
         row: dict[str, Any] = {
-            "run_id": t["run_id"], "entry": t["entry"], "case": t["case"], "controller": t["label"],
-            "controller_spec": t["controller"], "params": canonical(t["params"]), "scenario": t["scenario_name"],
-            "scenario_source": t["scenario_source"], "group": t["group"],
-            "suite_version": m.get("suite_version", t["scenario"].get("suite_version")),
-            "overrides": canonical(t["overrides"]), "replicate": t["replicate"], "seed": t["seed"],
+            "run_id": t.run_id, "entry": st["entry"], "case": st["case"], "controller": st["label"],
+            "controller_spec": t.controller, "params": canonical(t.params), "scenario": t.scenario_name,
+            "scenario_source": t.scenario_source, "group": st["group"],
+            "suite_version": m.get("suite_version", t.scenario.get("suite_version")),
+            "overrides": canonical(st["overrides"]), "replicate": st["replicate"], "seed": st["seed"],
         }
         for k in pkeys:
-            row[f"param:{k}"] = compact(t["param_point"][k]) if k in t["param_point"] else None
+            row[f"param:{k}"] = compact(st["param_point"][k]) if k in st["param_point"] else None
         for k in skeys:
-            row[f"set:{k}"] = compact(t["set_point"][k]) if k in t["set_point"] else None
+            row[f"set:{k}"] = compact(st["set_point"][k]) if k in st["set_point"] else None
         message = str(m.get("message") or "")
         if len(message) > MAX_MESSAGE:
             message = message[:MAX_MESSAGE] + f" ... ({len(message) - MAX_MESSAGE} more characters in metrics.json)"
@@ -126,7 +127,7 @@ def index_rows(tasks: list[dict[str, Any]], out_root: Path) -> list[dict[str, An
                 row[col] = (math.inf if any(r is None for r in rec) else max(rec)) if rec else None
             else:
                 row[col] = jm.get(k)
-        row["run_dir"] = f"runs/{t['run_id']}"
+        row["run_dir"] = f"runs/{t.run_id}"
         rows.append(row)
     return rows
 

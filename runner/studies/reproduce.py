@@ -27,6 +27,7 @@ from tt3000.runner.config.params import read_params_file
 from tt3000.runner.config.registry import resolve
 from tt3000.runner.config.scenario import load_scenario
 from tt3000.runner.execute.executor import Backend, run_tasks
+from tt3000.runner.execute.task import Task
 from tt3000.runner.studies import figures
 from tt3000.runner.studies import verdicts as V
 from tt3000.runner.studies.verdicts import fmt
@@ -102,13 +103,12 @@ class RunSpec:
     record: bool = False
     in_recording: bool = True
 
-    def task(self) -> dict[str, Any]:
+    def task(self) -> Task:
         """The executor task of this run (its arrays kept for the figures and the recording)."""
         sc = load_scenario(self.scenario, self.overrides)
         identity = {"label": self.label, "controller": self.controller, "params": self.params, "scenario": sc.data}
-        return {"run_id": self.run_id, "identity": identity, "controller": self.controller, "params": self.params,
-                "scenario": sc.data, "scenario_source": sc.source, "scenario_name": sc.name, "label": self.label,
-                "record": self.record, "keep_result": True}
+        return Task.of(self.run_id, self.controller, self.params, sc, identity=identity, record=self.record,
+                       keep_result=True, study={"label": self.label})
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,7 +1,7 @@
 """``tt3000 sweep``: controllers x scenarios x seeds x parameter grids, in parallel, resumable.
 
-Builds a sweep from a TOML file and/or flags (:func:`build_spec`), expands it into plain-dict run
-tasks with derived seeds (:func:`plan`), runs them through the one executor and writes the index
+Builds a sweep from a TOML file and/or flags (:func:`build_spec`), expands it into run tasks
+(tt3000.runner.execute.task.Task, the study's labels in ``study``) with derived seeds (:func:`plan`), runs them through the one executor and writes the index
 (:func:`run_sweep`).  The file format, how flags combine with it, the seed rule, resume and the
 index columns are documented in docs/sweep.md.
 """
@@ -35,6 +35,7 @@ from tt3000.runner.config.suggest import close_matches, hint
 from tt3000.runner.config.suite import expand, group_of
 from tt3000.runner.execute.executor import BACKENDS, Backend, check_executor, make_executor, run_tasks
 from tt3000.runner.execute.progress import Progress
+from tt3000.runner.execute.task import Task
 from tt3000.runner.studies.index import compact, done_metrics, index_rows, write_index
 
 SEED_RULES = ("derived", "literal")
@@ -428,12 +429,15 @@ def build_spec(raw: dict[str, Any] | None = None, base: Path | None = None, flag
 # Expansion into runs
 
 
-def plan(spec: SweepSpec) -> list[dict[str, Any]]:
-    """Every run of the sweep as a plain-dict task, in a fixed order; validates all input first.
+def plan(spec: SweepSpec) -> list[Task]:
+    """Every run of the sweep as a Task, in a fixed order; validates all input first.
+
+    A task's ``study`` holds the sweep's labels of the run: entry, case, label, param_point, set_point,
+    overrides, group, replicate, seed (the index's columns).
 
     Order: controller entries, their parameter grid, scenarios, the scenario grid, replicates.
     """
-    tasks: list[dict[str, Any]] = []
+    tasks: list[Task] = []
     seen: set[str] = set()
     scen_cache: dict[tuple[str, str], Any] = {}
     set_points = _grid_points(spec.set_grid)
@@ -467,20 +471,19 @@ def plan(spec: SweepSpec) -> list[dict[str, Any]]:
                         if run_id in seen:
                             continue  # the same run listed twice (e.g. a scenario named twice)
                         seen.add(run_id)
-                        tasks.append({
-                            "run_id": run_id, "identity": identity, "entry": entry_name, "case": case,
-                            "label": entry.label, "controller": entry.spec, "params": params,
-                            "param_point": ppoint, "set_point": spoint, "overrides": overrides,
-                            "scenario": data, "scenario_source": scenario.source, "scenario_name": name,
-                            "group": group_of(name) or "other", "replicate": rep, "seed": data["seed"],
-                            "record": spec.record, "csv": spec.csv,
-                        })
+                        tasks.append(Task(
+                            run_id, entry.spec, params, data, scenario.source, name, identity=identity,
+                            record=spec.record, csv=spec.csv,
+                            study={"entry": entry_name, "case": case, "label": entry.label, "param_point": ppoint,
+                                   "set_point": spoint, "overrides": overrides, "group": group_of(name) or "other",
+                                   "replicate": rep, "seed": data["seed"]},
+                        ))
     return tasks
 
 
 @dataclass
 class SweepOutcome:
-    tasks: list[dict[str, Any]]
+    tasks: list[Task]
     rows: list[dict[str, Any]]
     ran: int
     skipped: int
@@ -521,7 +524,7 @@ def run_sweep(
     runs_root = out / "runs"
     runs_root.mkdir(parents=True, exist_ok=True)
     write_json(out / MANIFEST, {"sweep": spec.as_dict(), "suite_version": SUITE_VERSION,
-                                "runs": [t["run_id"] for t in tasks]})
+                                "runs": [t.run_id for t in tasks]})
     todo = []
     for t in tasks:
         m = None if force else done_metrics(runs_root, t)

@@ -26,6 +26,7 @@ from tt3000.runner.config.registry import resolve
 from tt3000.runner.config.scenario import SUITE_VERSION
 from tt3000.runner.config.suite import expand, names
 from tt3000.runner.execute.executor import Backend
+from tt3000.runner.execute.task import Task
 from tt3000.runner.results.metrics import JOINT_METRICS
 from tt3000.runner.studies.sweep import SweepEntry, SweepSpec, plan, slug
 
@@ -180,7 +181,7 @@ class Evaluator:
         self.cache: dict[str, dict[str, Any]] = {}
         self.runs = 0
 
-    def tasks(self, params: dict[str, Any], scenarios: list[str]) -> list[dict[str, Any]]:
+    def tasks(self, params: dict[str, Any], scenarios: list[str]) -> list[Task]:
         spec = SweepSpec([SweepEntry(self.controller, self.controller, {**self.fixed, **params})], scenarios,
                          self.seeds, self.master_seed, "derived", self.overrides)
         return plan(spec)
@@ -188,11 +189,11 @@ class Evaluator:
     def costs(self, candidates: list[dict[str, Any]], scenarios: list[str]) -> list[tuple[float, dict[str, float]]]:
         """Per candidate: (mean cost, cost per scenario averaged over replicates)."""
         per = [self.tasks(c, scenarios) for c in candidates]
-        todo: dict[str, dict[str, Any]] = {}
+        todo: dict[str, Task] = {}
         for ts in per:
             for t in ts:
-                if t["run_id"] not in self.cache:
-                    todo[t["run_id"]] = t
+                if t.run_id not in self.cache:
+                    todo[t.run_id] = t
         if todo:
             for res in self.backend.results(list(todo.values()), None):
                 self.cache[res["run_id"]] = res.get("metrics") or {"status": "failed", "message": res.get("message")}
@@ -201,8 +202,8 @@ class Evaluator:
         for ts in per:
             by_scen: dict[str, list[float]] = {}
             for t in ts:
-                c = run_cost(self.cache[t["run_id"]], self.objective, float(t["scenario"]["duration"]))
-                by_scen.setdefault(t["case"], []).append(c)
+                c = run_cost(self.cache[t.run_id], self.objective, float(t.scenario["duration"]))
+                by_scen.setdefault(t.study["case"], []).append(c)
             scen = {k: float(np.mean(v)) for k, v in by_scen.items()}
             out.append((float(np.mean([c for v in by_scen.values() for c in v])), scen))
         return out

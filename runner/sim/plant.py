@@ -6,6 +6,10 @@ in every integrator), the symmetric Coulomb part as ``frictionloss`` (a constrai
 and the asymmetric remainder d |qd| + o in the passive callback at every physics step; o also shifts
 the stiction window to exactly [f_c-, f_c+].  The MJCF carries the symmetric parts and the whole
 table (custom numerics ``friction_t1``, ``friction_t2``); the plant checks that they agree.
+
+The scenario's unmodelled effects (docs/plant.md) act here too: Stribeck friction, the drive's
+current loop and torque ripple (``command``), and elastic joints, for which the plant builds a
+two-mass model (``elastic_model``) and puts the drive's friction on the rotors.
 """
 
 from __future__ import annotations
@@ -301,8 +305,9 @@ class Plant:
     def passive(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         """mjcb_passive, the plant's own forces at every physics step (every RK4 stage at its time).
 
-        Adds the asymmetric remainder of the friction law to qfrc_passive, writes the external
-        disturbance tau_d(t) to qfrc_applied and, with drive dynamics, the drive's torque to ctrl.  Hot path: plain floats, cached array views.
+        Adds the asymmetric remainder of the friction law (and Stribeck's decay) to qfrc_passive, writes
+        the external disturbance tau_d(t) to qfrc_applied and, with drive dynamics, the drive's torque
+        to ctrl.  Hot path: plain floats, cached array views.
         """
         if d is not self._views_of:
             self._bind_views(d)

@@ -41,8 +41,15 @@ CHROMIUM_ARGS = [
 ]
 # The series colours of runner/recording.py (JOINT_COLORS), as a person sees them in the plots.
 T1_BLUE, T2_RED = (31, 119, 180), (214, 39, 40)
-DRAW_TIMEOUT_S = 90.0
+# Each phase (viewer started, recording loaded, plots drawn and settled) waits for its condition up to
+# this long: far above the need (seconds on an idle machine) so that a loaded machine, where the page
+# renders in software at a few frames a second, only takes longer; a failure says what was seen.
+PHASE_TIMEOUT_S = 600.0
+# The picture has settled when two screenshots half a second apart differ in at most this fraction of
+# their pixels (the plots fitting their axes change far more; a blinking cursor far less).
+SETTLED_FRACTION = 0.001
 
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 
 def _unavailable(reason: str) -> None:
@@ -135,7 +142,7 @@ def one_run(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("browser") / "run"
     env = dict(os.environ, HOME=str(out.parent), RERUN_ANALYTICS="0", MUJOCO_GL="disable")
     r = subprocess.run([sys.executable, "-m", "tt3000", "run", "--controller", "pd", "--scenario", "paper",
-                        "--set", "duration=1.0", "--out", str(out)], capture_output=True, text=True, env=env, timeout=120,
+                        "--set", "duration=1.0", "--out", str(out)], capture_output=True, text=True, env=env, timeout=600,
                        cwd=out.parent)  # not the checkout, whose tt3000/ folder would shadow the installed package
     assert r.returncode == 0, r.stderr
     return out
@@ -149,7 +156,7 @@ def _serve(path: Path, port: int, grpc_port: int, home: Path) -> tuple[subproces
     env = dict(os.environ, HOME=str(home), RERUN_ANALYTICS="0")
     proc = subprocess.Popen([sys.executable, "-c", code, str(path), str(port), str(grpc_port)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + PHASE_TIMEOUT_S
     for line in proc.stdout:
         if line.startswith("READY "):
             return proc, line.split(" ", 1)[1].strip()
@@ -196,11 +203,11 @@ def test_recording_replays_in_a_real_browser(playwright_api, one_run, tmp_path):
             try:
                 page = browser.new_page(viewport={"width": 1600, "height": 1000})
                 page.goto(url)
-                page.wait_for_function("() => window._handle !== undefined", timeout=DRAW_TIMEOUT_S * 1000)
+                page.wait_for_function("() => window._handle !== undefined", timeout=PHASE_TIMEOUT_S * 1000)
                 phases = {"viewer started": time.monotonic() - started}
                 # Wait until the viewer has loaded the whole recording (its time range ends at the
                 # last sample) and laid out the recording's blueprint.
-                deadline = time.monotonic() + DRAW_TIMEOUT_S
+                deadline = time.monotonic() + PHASE_TIMEOUT_S
                 while True:
                     state = bytes(page.evaluate("() => Array.from(window._handle.viewer_state())"))
                     msgs = _messages(state)
@@ -209,23 +216,32 @@ def test_recording_replays_in_a_real_browser(playwright_api, one_run, tmp_path):
                     if loaded and len(views) >= 7:
                         phases["recording loaded"] = time.monotonic() - started
                         break
-                    assert time.monotonic() < deadline, f"the viewer did not load the recording: {msgs[0]}"
+                    assert time.monotonic() < deadline, (f"the viewer did not load the recording within "
+                                                         f"{PHASE_TIMEOUT_S:g} s (loaded: {loaded}, views: {sorted(views)}); "
+                                                         f"its state: {msgs[0]}")
                     time.sleep(0.5)
                 # Then until the plots are drawn (both joints' series colours on screen) and the picture
                 # has settled (the plots fit their axes over a few frames): two equal screenshots in a row.
                 shot = tmp_path / "replay.png"
-                previous = None
+                previous, changed, shots = None, None, 0
+                deadline = time.monotonic() + PHASE_TIMEOUT_S
                 while True:
                     page.screenshot(path=str(shot))
+                    shots += 1
                     px = np.asarray(Image.open(shot).convert("RGB")).astype(int)
                     counts = {c: int((np.abs(px - np.array(c)).max(axis=2) <= 12).sum()) for c in (T1_BLUE, T2_RED)}
                     drawn = min(counts.values()) > 300
                     if drawn:
                         phases.setdefault("plots drawn", time.monotonic() - started)
-                    if drawn and previous is not None and np.array_equal(px, previous):
+                    if previous is not None:
+                        changed = float(np.any(px != previous, axis=2).mean())
+                    if drawn and changed is not None and changed <= SETTLED_FRACTION:
                         break
                     previous = px
-                    assert time.monotonic() < deadline, f"the plots were not drawn (colour pixels {counts}); see {shot}"
+                    assert time.monotonic() < deadline, (
+                        f"the plots were not drawn and settled within {PHASE_TIMEOUT_S:g} s: colour pixels {counts} "
+                        f"(drawn: {drawn}), {changed} of the pixels changed between the last two of {shots} "
+                        f"screenshots (settled: <= {SETTLED_FRACTION}); phases {phases}; see {shot}")
                     time.sleep(0.5)
                 phases["picture settled"] = time.monotonic() - started
             finally:
@@ -250,10 +266,10 @@ def test_recording_replays_in_a_real_browser(playwright_api, one_run, tmp_path):
               + f"; screenshot {shot}")
     finally:
         server.send_signal(signal.SIGTERM)
-        rc = server.wait(timeout=30)
+        rc = server.wait(timeout=120)
     assert rc == 0, server.stderr.read()
     # Nothing left behind: neither the wrapper nor the native binary (zombies are already dead).
-    deadline = time.monotonic() + 10
+    deadline = time.monotonic() + 60
     while [p for p in _processes_with(marker) if p[1] not in "ZX"]:
         assert time.monotonic() < deadline, _processes_with(marker)
         time.sleep(0.1)

@@ -59,6 +59,11 @@ def last_frame(text: str) -> str:
     return frames[-1] if frames else ""
 
 
+#: The rate field of the progress line (progress._rate_text): which of its two forms a real run shows
+#: depends on how fast the machine is, so tests of real runs accept either (never one unit's text).
+RATE = re.compile(r"\| (?:\d+\.\d\d runs/s|\d+\.\d s/run|\? runs/s) \|")
+
+
 # ---------------------------------------------------------------------------------------------
 # --version
 
@@ -351,6 +356,16 @@ def test_progress_shows_runs_counts_rate_and_eta_on_a_terminal():
     assert tty.getvalue().endswith("\n")
 
 
+def test_the_rate_reads_runs_per_second_or_seconds_per_run():
+    """Above one run a second the rate is runs/s, below it s/run (the case a loaded machine shows)."""
+    from tt3000.runner.execute.progress import _rate_text
+
+    assert _rate_text(2.0) == "2.00 runs/s" and _rate_text(1.0) == "1.00 runs/s"
+    assert _rate_text(1 / 1.7) == "1.7 s/run" and _rate_text(0.0) == _rate_text(None) == "? runs/s"
+    for rate in (0.01, 0.5, 0.999, 1.0, 3.0, 250.0):
+        assert RATE.search(f"| {_rate_text(rate)} |"), rate
+
+
 def test_a_resumed_sweep_counts_skipped_runs_as_done_but_not_in_the_rate():
     from tt3000.runner.execute.progress import Progress
 
@@ -395,10 +410,11 @@ def test_sweep_draws_progress_on_a_terminal_only_and_not_with_quiet(tmp_path):
     code, out, term = _pty_run([*args, "--out", "a"], tmp_path)
     assert code == 0
     frame = last_frame(term)
-    assert frame.startswith("sweep 2/2 |") and "ok 2" in frame and "runs/s" in frame and "eta" in frame
-    assert "runs/s" not in out and out.strip().splitlines()[-1].startswith("next: tt3000 leaderboard")
+    assert frame.startswith("sweep 2/2 |") and "ok 2" in frame and RATE.search(frame) and "eta" in frame, frame
+    assert not RATE.search(out) and " elapsed, eta " not in out
+    assert out.strip().splitlines()[-1].startswith("next: tt3000 leaderboard")
     code, out, term = _pty_run([*args, "--out", "b", "--quiet"], tmp_path)
-    assert code == 0 and "runs/s" not in term and term.strip() == ""
+    assert code == 0 and term.strip() == ""
     # a pipe is not a terminal: nothing drawn, whatever the flags (CI logs)
     r = cli(*args, "--out", "c", cwd=tmp_path)
     assert r.returncode == 0 and r.stderr == ""
@@ -413,7 +429,7 @@ def test_tune_counts_runs_over_the_budget_with_the_one_display(tmp_path, monkeyp
     runs = json.loads((out / "pd.tune.json").read_text())["runs"]  # what the evaluator actually ran
     assert 3 + 1 <= runs <= 3 + 2
     frame = last_frame(tty.getvalue())
-    assert frame.startswith(f"tune pd {runs}/{runs} |") and "runs/s" in frame and "eta" in frame
+    assert frame.startswith(f"tune pd {runs}/{runs} |") and RATE.search(frame) and "eta" in frame, frame
     text = capsys.readouterr().out.strip().splitlines()
     assert text[-3] == f"outputs in {out}: pd.toml, pd.tune.json, tune.md"
     sweep_cmd = shlex.split(text[-2][len("next: "):])
@@ -449,7 +465,7 @@ def test_reproduce_shows_progress_and_ends_with_replay_and_the_report(tmp_path, 
         len(reproduce.PAYLOAD_MEMBERS) for e in ENTRIES if e.payload_members)
     assert len(written[0]) == total and len(list((out / "runs").iterdir())) == total
     frame = last_frame(tty.getvalue())
-    assert frame.startswith(f"reproduce {total}/{total} |") and "runs/s" in frame
+    assert frame.startswith(f"reproduce {total}/{total} |") and RATE.search(frame), frame
     lines = capsys.readouterr().out.strip().splitlines()
     assert lines[-3] == f"outputs in {out}: report.md, verdicts.json, reproduce.rrd, figures/, runs/"
     replay = shlex.split(lines[-2][len("next: "):].split("#")[0])

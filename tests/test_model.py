@@ -59,15 +59,21 @@ def test_model_names_and_structure(md):
 
 def test_model_found_from_installed_package():
     """The model and the built-in scenarios are package data: listed in the installed distribution's
-    files (a wheel install, as CI makes) and found through importlib.resources either way."""
+    files (a wheel install, as CI makes: the wheel maps models/ to tt3000/models/) and found through
+    importlib.resources either way.  An editable install lists no package files (they are read from the
+    checkout); whether the install is editable is read from its direct_url.json (PEP 610), not guessed
+    from the file list, so a wheel that lost its package data fails here instead of skipping."""
     import importlib.metadata as md
+    import json
 
     assert models.MODEL_PATH.is_file() and (models.MODEL_DIR / "README.md").is_file()
-    files = {str(f) for f in (md.files("tt3000-bench") or [])}
-    editable = not any(f.startswith("models/") for f in files)
-    if editable:
+    dist = md.distribution("tt3000-bench")
+    direct = json.loads(dist.read_text("direct_url.json") or "{}")
+    if direct.get("dir_info", {}).get("editable"):
         pytest.skip("editable install: package data is read from the checkout")
-    assert {"models/tt3000.xml", "models/README.md", "models/fit_inertia.py", "runner/scenarios/paper.toml"} <= files
+    files = {str(f) for f in (dist.files or [])}
+    assert {"tt3000/models/tt3000.xml", "tt3000/models/README.md", "tt3000/models/fit_inertia.py",
+            "tt3000/runner/scenarios/paper.toml"} <= files, sorted(f for f in files if "/models/" in f)
 
 
 def test_no_gravity_torque(md):

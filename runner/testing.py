@@ -74,9 +74,12 @@ LINK_LENGTHS = (0.35, 0.30)  # m
 Q_RANGE_DEG = ((-150.0, 150.0), (-145.0, 145.0))  # deg
 QD_MAX = 2.0 * math.pi  # rad/s
 PAYLOAD_RATING = 2.0  # kg
-#: The runner's limit on one update: this many control periods, and at least MIN_UPDATE_LIMIT s.
+#: The runner's limit on one update: this many control periods, and at least MIN_UPDATE_LIMIT s, of the CPU
+#: time of the thread that runs it (docs/limits.md: waiting for a core on a busy machine does not count).
 UPDATE_LIMIT_PERIODS = 1000.0
 MIN_UPDATE_LIMIT = 1.0
+#: CPU seconds the first update of an instance may use (the runner's allowance for imports and loading).
+LOAD_ALLOWANCE = 120.0
 
 _TRAJECTORY_STEPS = 300
 _SEED = 20_240_607
@@ -239,11 +242,13 @@ class _Checker:
         taus = np.zeros((len(steps), n))
         tels: list[dict[str, np.ndarray]] = []
         shapes: dict[str, tuple[int, ...]] | None = None
-        limit = max(MIN_UPDATE_LIMIT, UPDATE_LIMIT_PERIODS * dt)
+        update_limit = max(MIN_UPDATE_LIMIT, UPDATE_LIMIT_PERIODS * dt)
         for k, s in enumerate(steps):
+            limit = update_limit if k or self.report.updates else LOAD_ALLOWANCE
             at = (f"{where}, step {k} (t = {s.t:.4f} s, q = {s.state.q.tolist()}, qd = {s.state.qd.tolist()}, "
                   f"q_m = {s.ref.q_m.tolist()})")
             t0 = time.perf_counter()
+            c0 = time.thread_time()
             try:
                 out = ctrl.update(s.t, dt, s.state, s.ref)
             except Exception as exc:  # noqa: BLE001
@@ -253,11 +258,13 @@ class _Checker:
             except Exception as exc:  # noqa: BLE001
                 raise self.fail(f"telemetry() raised {type(exc).__name__}: {exc} at {at}") from exc
             elapsed = time.perf_counter() - t0
+            cpu = time.thread_time() - c0
             self._times.append(elapsed)
-            if elapsed > limit:
+            if cpu > limit:
                 raise self.fail(
-                    f"one update took {elapsed:.3f} s at {at}; the runner fails a run above {limit:g} s "
-                    f"({UPDATE_LIMIT_PERIODS:g} control periods, at least {MIN_UPDATE_LIMIT:g} s)"
+                    f"one update took {cpu:.3f} s of CPU time at {at}; the runner fails a run above {limit:g} s "
+                    f"({UPDATE_LIMIT_PERIODS:g} control periods, at least {MIN_UPDATE_LIMIT:g} s, of CPU time; the "
+                    f"first update may take {LOAD_ALLOWANCE:g} s)"
                 )
             taus[k] = self._torque(out, n, at)
             tel_arrays = self._telemetry(tel, at)

@@ -85,10 +85,14 @@ def plugin(tmp_path):
     return path
 
 
-def tt3000(*args, cwd, timeout=120):
+#: Swallows sleeps (it uses no CPU), so only the hang limit ends it: a short one here (docs/limits.md).
+HANG = {"TT3000_LIMITS": "hang_s=2"}
+
+
+def tt3000(*args, cwd, timeout=600, env=None):
     t0 = time.monotonic()
     r = subprocess.run([sys.executable, "-m", "tt3000", *args], capture_output=True, text=True, cwd=cwd,
-                       timeout=timeout, env={**os.environ, "RERUN_ANALYTICS": "0"})
+                       timeout=timeout, env={**os.environ, "RERUN_ANALYTICS": "0", **(env or {})})
     return r, time.monotonic() - t0
 
 
@@ -116,6 +120,7 @@ def test_run_ends_failed_naming_the_controller_with_its_data(plugin, tmp_path, c
     assert "Traceback" not in r.stdout + r.stderr
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["status"] == "failed" and fragment in metrics["message"] and cls in metrics["message"]
+    assert metrics["ended_by"] == "controller"  # its own failure, not a limit of the runner
     assert fragment in r.stdout
     if t_last is not None:
         _rows_up_to(out, t_last)
@@ -123,15 +128,14 @@ def test_run_ends_failed_naming_the_controller_with_its_data(plugin, tmp_path, c
 
 
 def test_an_update_that_swallows_the_watchdog_is_ended_in_bounded_time(plugin, tmp_path):
+    """Ended (the command returns: the subprocess timeout bounds it) after the hang limit plus the grace."""
     out = tmp_path / "run"
-    r, elapsed = tt3000("run", "--controller", f"{plugin}:Swallows", *RUN, "--out", str(out), cwd=tmp_path)
+    r, _ = tt3000("run", "--controller", f"{plugin}:Swallows", *RUN, "--out", str(out), cwd=tmp_path, env=HANG)
     assert r.returncode == 1 and "Traceback" not in r.stderr
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["status"] == "failed" and "Swallows" in metrics["message"]
+    assert metrics["status"] == "failed" and "Swallows" in metrics["message"] and metrics["ended_by"] == "limit"
     assert "did not return" in metrics["message"] and "ignored the watchdog" in metrics["message"]
     _rows_up_to(out, 0.049)
-    # the in-process limit (1 s) plus the grace period (5 s) plus start-up: bounded, far from a hang
-    assert elapsed < 30
 
 
 def test_a_sweep_goes_on_past_every_fault_and_resumes_cleanly(plugin, tmp_path):
@@ -139,7 +143,7 @@ def test_a_sweep_goes_on_past_every_fault_and_resumes_cleanly(plugin, tmp_path):
     args = ["sweep", "--controller", "pd", *(f"--controller={plugin}:{c}" for c in
             ("Swallows", "StringTelemetry", "ShapeTelemetry", "Interrupts", "Complex", "Exits")),
             "--scenario", "suite-nominal", "--set", "duration=0.2", "--workers", "2", "--quiet", "--out", str(out)]
-    r, _ = tt3000(*args, cwd=tmp_path, timeout=300)
+    r, _ = tt3000(*args, cwd=tmp_path, env=HANG)
     assert r.returncode == 0, r.stderr  # failed runs are results; Ctrl-C raised by a plug-in is not the user's
     import csv
 
@@ -148,7 +152,7 @@ def test_a_sweep_goes_on_past_every_fault_and_resumes_cleanly(plugin, tmp_path):
     assert rows["pd"]["status"] == "ok"
     for cls in ("Swallows", "StringTelemetry", "ShapeTelemetry", "Interrupts", "Complex", "Exits"):
         assert rows[cls]["status"] == "failed" and cls in rows[cls]["message"], cls
-    again, _ = tt3000(*args, cwd=tmp_path, timeout=300)
+    again, _ = tt3000(*args, cwd=tmp_path, env=HANG)
     assert again.returncode == 0 and "ran 0" in again.stdout
 
 

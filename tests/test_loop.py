@@ -222,16 +222,20 @@ def test_a_keyboard_interrupt_the_controller_raises_itself_fails_its_run_only():
 
 
 def test_slow_controller_fails_the_run():
+    """The limit counts the CPU time of one update (a loaded machine never trips it): a busy update over it fails."""
     import time
 
     class Slow(Recorder):
         def update(self, t, dt, state, ref):
             if t >= 0.01:
-                time.sleep(0.05)
+                c0 = time.thread_time()
+                while time.thread_time() - c0 < 0.2:
+                    pass
             return np.zeros(2)
 
-    res = simulate(short(), Slow(), update_timeout=0.02)
-    assert res.status == "failed" and "far longer than its control period" in res.message
+    res = simulate(short(), Slow(), update_timeout=0.05)
+    assert res.status == "failed" and res.ended_by == "limit" and res.n_rows == 10
+    assert "used over 0.05 s of CPU time in one update at t = 0.0100 s" in res.message
 
 
 def test_identical_runs_are_bit_identical():
@@ -293,7 +297,8 @@ def test_update_that_never_returns_is_stopped():
             return np.zeros(2)
 
     res = simulate(short(), Stuck(), update_timeout=0.2)
-    assert res.status == "failed" and "(stopped)" in res.message and "t = 0.0100 s" in res.message
+    assert res.status == "failed" and "(stopped;" in res.message and "t = 0.0100 s" in res.message
+    assert res.ended_by == "limit"
     assert mujoco.get_mjcb_control() is None
     import signal
 

@@ -117,6 +117,7 @@ def test_kit_time_limit_is_the_runners():
 
     assert testing.UPDATE_LIMIT_PERIODS == loop.UPDATE_TIMEOUT_PERIODS
     assert testing.MIN_UPDATE_LIMIT == loop.UPDATE_TIMEOUT_MIN_S
+    assert testing.LOAD_ALLOWANCE == loop.Limits.load_cpu_s  # the first update's allowance
 
 
 def test_kit_and_registry_import_no_simulator():
@@ -217,7 +218,9 @@ class MutatesArm(Good):
 class SlowOnce(Good):
     def update(self, t, dt, state, ref):
         if abs(t - 0.01) < 1e-12:
-            time.sleep(1.2)
+            c0 = time.thread_time()
+            while time.thread_time() - c0 < 1.2:  # CPU time: the limit counts it, not waiting
+                pass
         return super().update(t, dt, state, ref)
 
 
@@ -581,7 +584,9 @@ FAULTS = textwrap.dedent("""\
         name = "fault_slow"
         def update(self, t, dt, state, ref):
             if abs(t - 0.01) < 1e-9:
-                time.sleep(1.2)
+                c0 = time.thread_time()
+                while time.thread_time() - c0 < 1.5:  # CPU time: the limit counts it, not waiting
+                    pass
             return np.zeros(self.n)
 
     class ResetRaises(_Base):
@@ -603,7 +608,7 @@ FAULT_CASES = [
     ("fault_nan_first", "NaNFirst", "returned non-finite torques [inf, inf] at t = 0.0000 s"),
     ("fault_shape", "WrongShape", "returned torques of shape (3,), expected (2,)"),
     ("fault_type", "NotAnArray", "returned dict, expected an array of 2 torques"),
-    ("fault_slow", "TooSlow", "for one update at t = 0.0100 s"),
+    ("fault_slow", "TooSlow", "CPU time in one update at t = 0.0100 s"),
 ]
 
 

@@ -38,18 +38,34 @@ def register(sub: Any) -> None:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from tt3000.runner.config.assign import parse_overrides, parse_params
+    from tt3000.runner.config.errors import InputError, RegistryError
     from tt3000.runner.config.files import prepare_out_dir
     from tt3000.runner.config.params import load_params_file
     from tt3000.runner.config.scenario import load_scenario
-    from tt3000.runner.execute.experiment import prepare
+    from tt3000.runner.execute.pool import Interrupted, check_isolated, run_isolated
 
     scenario = load_scenario(args.scenario, parse_overrides(args.set))
     params = {**load_params_file(args.params_file, args.controller), **parse_params(args.param)}
-    prepare(args.controller, params, scenario)  # bad input: exit 2 before anything is written
+    # The plug-in is imported, constructed and configured in a worker process, under the limits
+    # (docs/limits.md): bad input exits with 2 before anything is written; a plug-in that hangs,
+    # exits or crashes while loading fails the run (exit 1), as it would in the run itself.
+    checked = check_isolated(args.controller, params, scenario)
+    if checked["status"] == "bad_input":
+        raise (RegistryError if checked.get("error") == "RegistryError" else InputError)(checked["message"])
     out = prepare_out_dir(args.out, fresh=True, force=args.force, what="the results of an earlier run")
+    if checked["status"] != "ok":
+        from tt3000.runner.config.files import write_json
+        from tt3000.runner.results.metrics import run_metrics
+        from tt3000.runner.sim.result import SimResult
+
+        ended_by = (checked.get("metrics") or {}).get("ended_by", "controller")
+        metrics = run_metrics(SimResult.empty("failed", checked["message"], ended_by), scenario, args.controller)
+        metrics["timing"] = {}
+        write_json(out / "metrics.json", metrics)
+        print_summary(metrics, out)
+        return EXIT_FAILED
     # The run itself in a worker process: a plug-in that exits, crashes or hangs ends its run, not
     # this command, and the rows up to there are kept.
-    from tt3000.runner.execute.pool import Interrupted, run_isolated
 
     try:
         res = run_isolated(args.controller, params, scenario, out, record=not args.no_record, csv=args.csv)

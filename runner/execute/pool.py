@@ -6,9 +6,15 @@ outlive it.  The supervising process watches each worker:
 * a worker that dies mid-run (``os._exit`` in a plug-in, a crash in native code, a kill) ends that
   run only: its rows are read back from the files and the run is recorded as failed, naming the
   controller and the exit code;
-* a run whose plug-in code does not return (an update that swallows the in-process watchdog's
-  exception, or hangs in C code) is ended when its heartbeat is older than the update limit plus a
-  grace period: the worker is killed and the run recorded the same way;
+* a run whose plug-in call does not return (it swallows the in-process watchdog's exception, or
+  hangs in C code) is ended when the worker's main thread has used the call's CPU-time limit and as
+  much again (at least GRACE_S more), or the call is older than the hang limit plus GRACE_S
+  (tt3000.runner.sim.limits, docs/limits.md): the worker is killed and the run recorded the same
+  way; the construction and ``configure`` of the controller (before its run log exists) count as one
+  call with the load allowance;
+* every process a run started ends with it (tt3000.runner.execute.reaper): each worker is a session
+  of its own and a child subreaper, and after each task (or when it is killed) its descendants, its
+  session and the processes carrying its token are killed;
 * workers end with their parent: a worker of a parent that is killed (even with SIGKILL) exits
   within half a second (Linux's parent-death signal, and a poll of the parent's pid elsewhere).
 
@@ -37,22 +43,31 @@ from typing import Any
 import numpy as np
 
 from tt3000.runner.config.files import write_json
+from tt3000.runner.execute import reaper
 from tt3000.runner.execute.task import RUN_SPEC, Backend, execute_task, failed_metrics, write_run_spec
+from tt3000.runner.sim.limits import ENDED_BY_LIMIT, Limits
 
-#: Seconds a worker may take from a task to the start of its run (construct, configure) before it is
-#: ended as stuck; generous: configuring a controller takes well under a second.
-SETUP_LIMIT_S = 120.0
-#: Extra seconds beyond the in-process update limit before a worker is killed.
+#: Extra seconds (CPU for the CPU limits, wall clock for the hang limit) beyond a limit that the
+#: in-process watchdog applies before the supervisor kills the worker.
 GRACE_S = 5.0
 LOG_DIR = ".partial"
+_CLK_TCK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
 
 
-def update_limit(task: dict[str, Any]) -> float:
-    """The wall-clock limit of one plug-in call in this task, as the in-process watchdog applies it."""
-    from tt3000.runner.sim.loop import UPDATE_TIMEOUT_MIN_S, UPDATE_TIMEOUT_PERIODS
-
+def update_limit(task: dict[str, Any], limits: Limits | None = None) -> float:
+    """The CPU-time limit of one update in this task, as the in-process watchdog applies it."""
     dt = float(task["scenario"].get("control_dt", 0.001))
-    return max(UPDATE_TIMEOUT_MIN_S, UPDATE_TIMEOUT_PERIODS * dt)
+    return (limits or Limits.from_env()).update_cpu(dt)
+
+
+def main_thread_cpu(pid: int) -> float | None:
+    """CPU seconds (user + system) the main thread of process ``pid`` has used; None where unknown."""
+    try:
+        stat = Path(f"/proc/{pid}/task/{pid}/stat").read_text()
+    except OSError:
+        return None
+    fields = stat[stat.rfind(")") + 2:].split()
+    return (int(fields[11]) + int(fields[12])) / _CLK_TCK
 
 
 def _os_threads() -> int:
@@ -114,10 +129,18 @@ def _die_with_parent(parent: int) -> None:
     threading.Thread(target=watch, name="tt3000-parent-watch", daemon=True).start()
 
 
-def _worker_main(conn: Any, parent: int) -> None:
+def _worker_main(conn: Any, parent: int, token: str) -> None:
     _die_with_parent(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides what Ctrl-C does
+    # A session of its own, a subreaper, a token in the environment: the run's processes can be found.
+    try:
+        os.setsid()
+    except OSError:
+        pass
+    reaper.become_subreaper()
+    os.environ[reaper.TOKEN_ENV] = token
     os.environ.setdefault("MUJOCO_GL", "disable")
+    me = os.getpid()
     while True:
         try:
             msg = conn.recv()
@@ -127,6 +150,9 @@ def _worker_main(conn: Any, parent: int) -> None:
             return
         task, out_root, log_dir = msg
         res = execute_task(task, out_root, log_dir=log_dir)
+        # Whatever the plug-in started ends with its run (a child, a daemon; docs/limits.md).
+        reaper.end_run_processes(me, token, me)
+        reaper.reap_children()
         try:
             conn.send(res)
         except (BrokenPipeError, OSError):
@@ -136,7 +162,9 @@ def _worker_main(conn: Any, parent: int) -> None:
 class _Worker:
     def __init__(self, ctx: Any) -> None:
         self.conn, child = ctx.Pipe()
-        self.process = ctx.Process(target=_worker_main, args=(child, os.getpid()), name="tt3000-worker", daemon=True)
+        self.token = f"{os.getpid()}-{time.monotonic_ns()}-{id(self)}"
+        self.process = ctx.Process(target=_worker_main, args=(child, os.getpid(), self.token), name="tt3000-worker",
+                                   daemon=True)
         self.process.start()
         child.close()
         self.task: dict[str, Any] | None = None
@@ -144,23 +172,40 @@ class _Worker:
         self.out_root: str | None = None
         self.since = 0.0
         self._state: Any = None
+        self.seen: Any = None  # the plug-in call the supervisor last looked at, and the worker's CPU then
+        self.cpu0 = 0.0
 
     def send(self, task: dict[str, Any], out_root: str | None, log_dir: Path) -> None:
         self.task, self.out_root, self.log_dir = task, out_root, log_dir
         self.since = time.monotonic()
         self._state = None
+        self.seen = None
         self.conn.send((task, out_root, str(log_dir)))
 
-    def heartbeat(self) -> float:
-        """monotonic() at the start of the plug-in call running now (0: none), from the run log's state."""
+    def call(self) -> tuple[float, float]:
+        """The plug-in call running now: (monotonic() at its start, its CPU-time limit in s), from the run
+        log's state; (0, 0) between calls; (-1, 0) before the log exists (constructing, configuring)."""
         if self._state is None:
             try:
                 self._state = np.load(self.log_dir / "state.npy", mmap_mode="r")  # type: ignore[operator]
             except (OSError, ValueError):
-                return -1.0  # no log yet: the worker is still constructing the run
-        return float(self._state[1])
+                return -1.0, 0.0  # no log yet: the worker is still constructing the run
+        return float(self._state[1]), float(self._state[3])
+
+    def heartbeat(self) -> float:
+        """monotonic() at the start of the plug-in call running now (0: none, -1: no run log yet)."""
+        return self.call()[0]
 
     def kill(self) -> None:
+        """Kill the worker and every process its run started."""
+        pid = self.process.pid
+        if self.process.is_alive() and pid is not None:
+            try:
+                os.kill(pid, signal.SIGSTOP)  # frozen, it starts nothing more while its processes are collected
+            except (ProcessLookupError, PermissionError):
+                pass
+        if pid is not None:
+            reaper.end_run_processes(pid, self.token, pid)
         if self.process.is_alive():
             self.process.kill()
         self.process.join(timeout=10)
@@ -170,9 +215,10 @@ class _Worker:
 class WorkerPool(Backend):
     """``workers`` isolated local processes; see the module docstring."""
 
-    def __init__(self, workers: int, grace: float = GRACE_S, setup_limit: float = SETUP_LIMIT_S) -> None:
+    def __init__(self, workers: int, grace: float = GRACE_S, limits: Limits | None = None) -> None:
         self.n = max(1, int(workers))
-        self.grace, self.setup_limit = grace, setup_limit
+        self.grace = grace
+        self.limits = limits or Limits.from_env()
         self._ctx = _context()
         if self._ctx.get_start_method() == "fork":
             _preload()
@@ -187,18 +233,26 @@ class WorkerPool(Backend):
         return Path(self._tmp) / task["run_id"]
 
     def _stuck(self, w: _Worker) -> str | None:
-        """Why worker w must be ended now, or None."""
+        """Why worker w must be ended now, or None: its plug-in call is past a limit and the in-process
+        watchdog did not end it (the call swallowed the watchdog's exception, or is stuck in C code)."""
         now = time.monotonic()
-        hb = w.heartbeat()
-        if hb < 0:
-            if now - w.since > self.setup_limit:
-                return f"did not start its run within {self.setup_limit:g} s (stuck while constructing or configuring)"
-            return None
-        if hb > 0:
-            limit = update_limit(w.task) + max(self.grace, update_limit(w.task))  # type: ignore[arg-type]
-            if now - hb > limit:
-                return (f"did not return from one call for {now - hb:.0f} s, past the update limit of "
-                        f"{update_limit(w.task):g} s (it ignored the watchdog's stop); its process was ended")  # type: ignore[arg-type]
+        hb, cpu_limit = w.call()
+        if hb == 0:
+            return None  # no plug-in call runs
+        if hb < 0:  # importing, constructing, configuring: the load allowance
+            key, started, cpu_limit, what = ("setup", w.since), w.since, self.limits.load_cpu_s, "construction or configure"
+        else:
+            key, started, what = hb, hb, "one call"
+        cpu = main_thread_cpu(w.process.pid) if w.process.pid is not None else None
+        if key != w.seen:
+            w.seen, w.cpu0 = key, cpu or 0.0
+        used = (cpu - w.cpu0) if cpu is not None else 0.0
+        if used > cpu_limit + max(self.grace, cpu_limit):
+            return (f"used {used:.0f} s of CPU time in {what}, past its limit of {cpu_limit:g} s (it ignored the "
+                    "watchdog's stop); its process was ended")
+        if now - started > self.limits.hang_s + self.grace:
+            return (f"did not return from {what} for {now - started:.0f} s, past the hang limit of "
+                    f"{self.limits.hang_s:g} s (it ignored the watchdog's stop); its process was ended")
         return None
 
     def results(self, tasks: list[dict[str, Any]], out_root: str | None) -> Iterator[dict[str, Any]]:
@@ -231,7 +285,7 @@ class WorkerPool(Backend):
                         w.task = None
                         yield res
                         continue
-                    why = None
+                    why, ended_by = None, "controller"
                     if not w.process.is_alive() or w.process.sentinel in ready:
                         w.process.join(timeout=5)
                         code = w.process.exitcode
@@ -239,13 +293,13 @@ class WorkerPool(Backend):
                         why = (f"the worker process {how} during the run (os._exit or sys.exit in the controller, or "
                                "a crash in native code)")
                     else:
-                        why = self._stuck(w)
+                        why, ended_by = self._stuck(w), ENDED_BY_LIMIT
                     if why is None:
                         continue
                     task = w.task
                     w.kill()
                     self._workers[i] = _Worker(self._ctx)
-                    yield salvage(task, w.out_root, w.log_dir, why)  # type: ignore[arg-type]
+                    yield salvage(task, w.out_root, w.log_dir, why, ended_by)  # type: ignore[arg-type]
         except BaseException:
             self.abort()
             raise
@@ -258,7 +312,7 @@ class WorkerPool(Backend):
                 task, root, log = w.task, w.out_root, w.log_dir
                 w.kill()
                 w.task = None
-                out.append(salvage(task, root, log, message))  # type: ignore[arg-type]
+                out.append(salvage(task, root, log, message, "interrupt"))  # type: ignore[arg-type]
         self.abort()
         return out
 
@@ -271,9 +325,9 @@ class WorkerPool(Backend):
         for w in self._workers:
             w.process.join(timeout=10)
             if w.process.is_alive():
-                w.process.kill()
-                w.process.join(timeout=5)
-            w.conn.close()
+                w.kill()
+            else:
+                w.conn.close()
         self._workers = []
         if self._tmp is not None:
             shutil.rmtree(self._tmp, ignore_errors=True)
@@ -291,8 +345,11 @@ class WorkerPool(Backend):
             self._tmp = None
 
 
-def salvage(task: dict[str, Any], out_root: str | None, log_dir: Path, why: str) -> dict[str, Any]:
-    """The result of a run whose worker died or was ended: failed, naming the controller, its rows kept."""
+def salvage(task: dict[str, Any], out_root: str | None, log_dir: Path, why: str,
+            ended_by: str = "controller") -> dict[str, Any]:
+    """The result of a run whose worker died or was ended: failed, naming the controller, its rows kept.
+
+    ``ended_by`` (metrics.json): "controller" (the worker died), "limit" (a limit), "interrupt"."""
     from tt3000.runner.config.scenario import from_dict
     from tt3000.runner.results.metrics import run_metrics
     from tt3000.runner.results.timeseries import write_timeseries
@@ -307,11 +364,13 @@ def salvage(task: dict[str, Any], out_root: str | None, log_dir: Path, why: str)
     except Exception:  # noqa: BLE001 - the task was valid when planned; be safe
         scenario = None
     if log is None or scenario is None or log.rows == 0:
-        result = SimResult.empty("failed", message)
+        result = SimResult.empty("failed", message, ended_by)
     else:
         t_end = log.rows * float(scenario.control_dt)
-        result = result_of(log, scenario, "failed", message, t_end=t_end if math.isfinite(t_end) else None)
-    metrics = run_metrics(result, scenario, task["controller"]) if scenario is not None else failed_metrics(task, message)
+        result = result_of(log, scenario, "failed", message, t_end=t_end if math.isfinite(t_end) else None,
+                           ended_by=ended_by)
+    metrics = (run_metrics(result, scenario, task["controller"]) if scenario is not None
+               else failed_metrics(task, message, ended_by))
     metrics["timing"] = {}
     if out_root is not None:
         d = Path(out_root) / task["run_id"]
@@ -331,6 +390,23 @@ class Interrupted(Exception):
     def __init__(self, result: dict[str, Any]) -> None:
         super().__init__(result.get("message", "interrupted"))
         self.result = result
+
+
+def check_isolated(controller: str, params: dict[str, Any], scenario: Any) -> dict[str, Any]:
+    """Import, construct and configure the controller in a worker process of its own, under the load
+    allowance and the hang limit (docs/limits.md); nothing is written.  The result's status: "ok" (the
+    run may start), "bad_input" (``message``, and ``error``: the InputError's class name) or "failed"
+    (the plug-in hung, exited or crashed while loading: ``message`` and ``metrics`` say so)."""
+    task = {"run_id": "check", "controller": controller, "params": params, "scenario": scenario.data,
+            "scenario_source": scenario.source, "scenario_name": scenario.name, "check_only": True}
+    pool = WorkerPool(1)
+    try:
+        return next(iter(pool.results([task], None)))
+    except KeyboardInterrupt:
+        pool.interrupt()
+        raise
+    finally:
+        pool.close()
 
 
 def run_isolated(controller: str, params: dict[str, Any], scenario: Any, out_dir: Path, record: bool,

@@ -4,7 +4,8 @@ A task is a plain dict naming its run and carrying everything a worker needs to 
 (also its directory name), ``controller``, ``params``, ``scenario`` (resolved data),
 ``scenario_source``, ``scenario_name``, and optionally ``identity`` (a study's run: written to
 run.json, and a rerun starts clean), ``record`` (write recording.rrd), ``csv`` (the time series as
-CSV instead of Parquet) and ``keep_result`` (return the SimResult too).
+CSV instead of Parquet), ``keep_result`` (return the SimResult too) and ``check_only`` (construct
+and configure the controller, write nothing: the check ``tt3000 run`` makes before it touches --out).
 """
 
 from __future__ import annotations
@@ -26,10 +27,10 @@ RUN_SPEC = "run.json"
 _RUN_LOCK = threading.Lock()
 
 
-def failed_metrics(task: dict[str, Any], message: str) -> dict[str, Any]:
-    """metrics.json of a run that could not run to a result."""
+def failed_metrics(task: dict[str, Any], message: str, ended_by: str = "controller") -> dict[str, Any]:
+    """metrics.json of a run that could not run to a result; ``ended_by`` as in compute_metrics."""
     return {
-        "status": "failed", "message": message, "t_end": 0.0, "diverged_at": None, "rows": 0,
+        "status": "failed", "message": message, "ended_by": ended_by, "t_end": 0.0, "diverged_at": None, "rows": 0,
         "controller": task["controller"], "scenario": task["scenario_name"],
         "suite_version": task["scenario"].get("suite_version"), "timing": {},
     }
@@ -51,6 +52,7 @@ def execute_task(task: dict[str, Any], out_root: str | None, return_files: bool 
     """
     from tt3000.runner.config.scenario import from_dict
     from tt3000.runner.execute.experiment import execute, prepare
+    from tt3000.runner.sim.limits import ENDED_BY_LIMIT, Stopped, bounded
 
     with _RUN_LOCK:  # MuJoCo callbacks are process-global: one run at a time per process
         tmp = tempfile.mkdtemp(prefix="tt3000-run-") if return_files else None
@@ -65,12 +67,23 @@ def execute_task(task: dict[str, Any], out_root: str | None, return_files: bool 
             result = None
             try:
                 scenario = from_dict(task["scenario"], task["scenario_source"])
-                prep = prepare(task["controller"], task["params"], scenario)
+                # The plug-in's import, constructor and configure, under the load allowance (docs/limits.md).
+                prep = bounded(f"controller '{task['controller']}': its import, constructor and configure", prepare,
+                               task["controller"], task["params"], scenario)
+            except Stopped as exc:
+                metrics = failed_metrics(task, exc.message, ENDED_BY_LIMIT)
             except InputError as exc:
-                metrics = failed_metrics(task, f"bad input: {exc}")
+                if task.get("check_only"):
+                    return {"run_id": task["run_id"], "status": "bad_input", "message": str(exc),
+                            "error": type(exc).__name__, "metrics": None, "files": None, "result": None}
+                metrics = failed_metrics(task, f"bad input: {exc}", "input")
             except Exception as exc:  # noqa: BLE001 - a broken plug-in fails its run only
                 metrics = failed_metrics(task, f"preparing the run raised {type(exc).__name__}: {exc}")
             else:
+                if task.get("check_only"):
+                    # a configure that raised is the run's own failure: the run records it (config.json too)
+                    return {"run_id": task["run_id"], "status": "ok", "message": prep.fault or "", "metrics": None,
+                            "files": None, "result": None}
                 try:
                     result, metrics = execute(prep, out_dir, record=bool(task.get("record")),
                                               log_dir=Path(log_dir) if log_dir else None, csv=bool(task.get("csv")))
@@ -78,7 +91,7 @@ def execute_task(task: dict[str, Any], out_root: str | None, return_files: bool 
                     raise
                 except Exception as exc:  # noqa: BLE001
                     tb = traceback.format_exception_only(type(exc), exc)[-1].strip()
-                    metrics = failed_metrics(task, f"the run raised {tb}")
+                    metrics = failed_metrics(task, f"the run raised {tb}", "runner")
             if out_dir is not None and not (out_dir / "metrics.json").exists():
                 write_json(out_dir / "metrics.json", metrics)
             files = None

@@ -202,6 +202,10 @@ def compute_metrics(result: SimResult, scenario: Scenario, transient_s: float = 
     out: dict[str, Any] = {
         "status": result.status,
         "message": result.message,
+        # What ended a run before its end (None: it ran to its end); "limit": a limit of the runner
+        # (docs/limits.md), which says nothing about the control law.
+        "ended_by": result.ended_by if result.ended_by is not None or result.status == "ok" else
+        {"diverged": "divergence"}.get(result.status, "controller"),
         "t_end": float(result.t_end),
         "diverged_at": float(result.t_end) if result.status == "diverged" else None,
         "rows": int(t.size),

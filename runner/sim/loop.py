@@ -24,16 +24,18 @@ import numpy as np
 from tt3000.controllers.base import JointState, Reference
 from tt3000.runner.config.scenario import Scenario
 from tt3000.runner.sim.actuator import Actuator, Sensor
+from tt3000.runner.sim.limits import ENDED_BY_LIMIT, Limits, Stopped, Watchdog
 from tt3000.runner.sim.plant import Plant
 from tt3000.runner.sim.reference import Trajectory
 from tt3000.runner.sim.result import SimResult
-from tt3000.runner.sim.runlog import ROWS, UPDATE_STARTED, UPDATE_T, RunLog
+from tt3000.runner.sim.runlog import CALL_CPU_LIMIT, ROWS, UPDATE_STARTED, UPDATE_T, RunLog
 
-#: Default limit on one controller update, as a multiple of the control period (and at least 1 s).
-#: Generous on purpose: a wall-clock limit that a loaded machine can trip would make results depend
-#: on the machine (a 0.1 s limit failed runs of a 2-worker tune here); it is for plug-ins that hang.
-UPDATE_TIMEOUT_PERIODS = 1000.0
-UPDATE_TIMEOUT_MIN_S = 1.0
+#: Default CPU-time limit on one controller update, as a multiple of the control period (and at least
+#: 1 s of CPU): tt3000.runner.sim.limits, docs/limits.md.  CPU time, so that a loaded machine never trips it.
+UPDATE_TIMEOUT_PERIODS = Limits.update_cpu_periods
+UPDATE_TIMEOUT_MIN_S = Limits.update_cpu_min_s
+#: At most this many telemetry keys (each is an array of the run's length; 20,000 keys took minutes to set up).
+MAX_TELEMETRY_KEYS = 1000
 
 
 def controller_label(controller: Any, name: str | None = None) -> str:
@@ -42,12 +44,21 @@ def controller_label(controller: Any, name: str | None = None) -> str:
     return f"controller '{name}' ({type(controller).__module__}.{type(controller).__qualname__})"
 
 
-class Stop(Exception):
-    """Ends a run at once (divergence, a controller fault): raised inside the control callback."""
+#: metrics.json's ``ended_by`` of a run that did not run to its end, by how it ended (docs/limits.md).
+ENDED_BY = {"diverged": "divergence", "failed": "controller"}
 
-    def __init__(self, status: str, message: str, cause: BaseException | None = None) -> None:
+
+class Stop(Exception):
+    """Ends a run at once (divergence, a controller fault, a limit): raised inside the control callback.
+
+    ``ended_by``: what ended it, for metrics.json (default: "divergence" or "controller" by status).
+    """
+
+    def __init__(self, status: str, message: str, cause: BaseException | None = None,
+                 ended_by: str | None = None) -> None:
         super().__init__(message)
         self.status, self.message, self.cause = status, message, cause
+        self.ended_by = ended_by or ENDED_BY.get(status)
 
 
 def _readonly_rows(a: np.ndarray) -> np.ndarray:
@@ -197,13 +208,18 @@ class Session:
             if not isinstance(tel, Mapping):
                 raise Stop("failed", f"{self.label}: telemetry() returned {type(tel).__name__}, expected a mapping of "
                                      "names to numbers or arrays")
+            if len(tel) > MAX_TELEMETRY_KEYS:
+                raise Stop("failed", f"{self.label}: telemetry() returned {len(tel)} keys, at most "
+                                     f"{MAX_TELEMETRY_KEYS} are logged (put related values into one array)")
+            shapes: dict[str, tuple[int, ...]] = {}
             for k, v in tel.items():
                 a = np.asarray(v) if not isinstance(v, str) else None
                 if not isinstance(k, str) or a is None or a.dtype.kind not in "fiub":
                     raise Stop("failed", f"{self.label}: telemetry '{k}' is {type(v).__name__}, expected a real number "
                                          "or an array of real numbers")
-                self._tel_shapes[k] = a.shape
-                self.log.add_telemetry(k, a.shape)
+                shapes[k] = a.shape
+            self.log.add_telemetry_all(shapes)
+            self._tel_shapes = shapes
         elif not isinstance(tel, Mapping):
             raise Stop("failed", f"{self.label}: telemetry() returned {type(tel).__name__} at t = "
                                  f"{self.t_all[row]:.4f} s, expected a mapping (as at its first call)")
@@ -268,14 +284,15 @@ class Session:
         """MuJoCo's warning hook: remembered, acted on at the next sample."""
         self.warned.append(str(text).strip())
 
-    def result(self, status: str, message: str, wall_time: float = 0.0) -> SimResult:
+    def result(self, status: str, message: str, wall_time: float = 0.0, ended_by: str | None = None) -> SimResult:
         """The committed rows, with how the run ended."""
         return result_of(self.log, self.scenario, status, message, float(self.plant.data.time), wall_time,
-                         self.controller_time, rows=min(self.log.rows, self.row))
+                         self.controller_time, rows=min(self.log.rows, self.row), ended_by=ended_by)
 
 
 def result_of(log: RunLog, scenario: Scenario, status: str, message: str, t_end: float | None = None,
-              wall_time: float = 0.0, controller_time: float = 0.0, rows: int | None = None) -> SimResult:
+              wall_time: float = 0.0, controller_time: float = 0.0, rows: int | None = None,
+              ended_by: str | None = None) -> SimResult:
     """A SimResult of the committed rows of a run log (also of a log a dead process left behind)."""
     n = log.rows if rows is None else rows
     # The reference of every row as the session computed it (the whole run at once: the same bits).
@@ -293,6 +310,7 @@ def result_of(log: RunLog, scenario: Scenario, status: str, message: str, t_end:
         telemetry={k: rows_of(v) for k, v in log.telemetry.items()}, status=status, message=message,
         t_end=float(t_end) if t_end is not None else (float(t[-1]) if n else 0.0),
         wall_time=wall_time, controller_time=controller_time,
+        ended_by=ended_by if ended_by is not None or status == "ok" else ENDED_BY.get(status, "controller"),
     )
 
 
@@ -363,48 +381,24 @@ class _CtrlC:
         return self.mode != "ignored"
 
 
-class _Watchdog:
-    """Stops an update that does not return: a periodic SIGALRM checks the running update's age.
+def _describe(label: str, control_dt: float, limits: Limits) -> Callable[[list[Any], str, float], str]:
+    """The message of a call that a limit stopped (Watchdog's ``describe``)."""
 
-    Python runs signal handlers between bytecodes of the main thread, so the handler's exception
-    surfaces inside the stuck controller code (a controller stuck in C code is stopped when it
-    returns).  Off where there is no SIGALRM or off the main thread; the per-update time check in
-    the loop still applies there.
-    """
+    def describe(call: list[Any], kind: str, used: float) -> str:
+        what, t = call[3], call[1]
+        at = f" at t = {t:.4f} s" if "update" in what else ""
+        if kind == "cpu":
+            if what == "update":
+                rule = (f"{limits.update_cpu_periods:g} control periods of {control_dt:g} s, at least "
+                        f"{limits.update_cpu_min_s:g} s")
+            else:
+                rule = "the allowance for imports and loading"
+            return (f"{label} used over {call[2]:g} s of CPU time in one {what}{at} (stopped; the limit: {rule}; "
+                    "docs/limits.md)")
+        return (f"{label} did not return from one {what}{at} within {used:.0f} s (stopped; the hang limit of "
+                f"{limits.hang_s:g} s of wall-clock time, for a call that sleeps or blocks; docs/limits.md)")
 
-    def __init__(self, started: list[float], timeout: float, label: str, control_dt: float) -> None:
-        self.started, self.timeout, self.label, self.control_dt = started, timeout, label, control_dt
-        self.active = False
-        self._previous: Any = None
-
-    def _handler(self, signum: int, frame: Any) -> None:
-        t0, t = self.started
-        if t0 and time.perf_counter() - t0 > self.timeout:
-            self.started[0] = 0.0
-            raise Stop("failed", f"{self.label} took over {self.timeout:g} s for one update at t = {t:.4f} s (stopped), "
-                                 f"far longer than its control period {self.control_dt:g} s")
-
-    def start(self) -> None:
-        import signal
-        import threading
-
-        if not hasattr(signal, "setitimer") or threading.current_thread() is not threading.main_thread():
-            return
-        if signal.getitimer(signal.ITIMER_REAL)[0] > 0:  # somebody else's timer: leave it alone
-            return
-        self._previous = signal.signal(signal.SIGALRM, self._handler)
-        interval = max(0.05, min(1.0, self.timeout / 2))
-        signal.setitimer(signal.ITIMER_REAL, interval, interval)
-        self.active = True
-
-    def stop(self) -> None:
-        if not self.active:
-            return
-        import signal
-
-        signal.setitimer(signal.ITIMER_REAL, 0.0, 0.0)
-        signal.signal(signal.SIGALRM, self._previous if self._previous is not None else signal.SIG_DFL)
-        self.active = False
+    return describe
 
 
 def simulate(
@@ -417,6 +411,7 @@ def simulate(
     update_timeout: float | None = None,
     name: str | None = None,
     log_dir: Path | None = None,
+    limits: Limits | None = None,
 ) -> SimResult:
     """Run one scenario with one controller; return the logged arrays and the status.
 
@@ -428,24 +423,44 @@ def simulate(
     that the controller raises itself; a real Ctrl-C is re-raised after the callbacks are cleared
     (the partial data is attached to the exception as ``result``).  ``log_dir``: log the rows into
     files there, so that they outlive this process (a supervising process reads them back).
+
+    Limits (tt3000.runner.sim.limits, docs/limits.md; default ``Limits.from_env()``): each update,
+    with its telemetry and the conversion of both, may use ``limits.update_cpu(control_dt)`` s of CPU
+    time (``update_timeout`` overrides it); configure, reset and the first update ``load_cpu_s``;
+    any call ``hang_s`` of wall-clock time.  A run a limit ended is failed with ``ended_by`` "limit".
     """
     wall0 = time.perf_counter()
+    limits = limits or Limits.from_env()
     label = controller_label(controller, name)
     s = Session(scenario, plant, label, log_dir)
     control_dt = s.control_dt
-    timeout = update_timeout if update_timeout is not None else max(UPDATE_TIMEOUT_MIN_S, UPDATE_TIMEOUT_PERIODS * control_dt)
+    timeout = update_timeout if update_timeout is not None else limits.update_cpu(control_dt)
     calls_per_period = s.spc * (4 if scenario.integrator == "RK4" else 1)
     progress_every = max(1, int(round(0.1 / control_dt)))
+    state = s.log.state
+    dog = Watchdog(limits, _describe(label, control_dt, limits))
+    call = dog.call  # [perf_counter() at the start of the running plug-in call (0: none), its t, CPU limit, name]
 
     s.reset()
     ctrl_c = _CtrlC()
+    status, message, ended_by = "ok", "", None
     try:
-        with ctrl_c:
-            s.log.state[UPDATE_STARTED] = time.monotonic()
-            if configure:
-                controller.configure(s.plant.arm_info())
-            controller.reset(0.0, s.state())
-            s.log.state[UPDATE_STARTED] = 0.0
+        with ctrl_c, dog:
+            dog.start(min(timeout, limits.load_cpu_s, limits.hang_s))
+            try:
+                state[CALL_CPU_LIMIT] = call[2] = limits.load_cpu_s
+                call[3] = "configure" if configure else "reset"
+                call[0] = time.perf_counter()
+                state[UPDATE_STARTED] = time.monotonic()
+                if configure:
+                    controller.configure(s.plant.arm_info())
+                call[3] = "reset"
+                controller.reset(0.0, s.state())
+            finally:
+                call[0] = 0.0
+                state[UPDATE_STARTED] = 0.0
+    except Stopped as exc:
+        return s.result("failed", exc.message, time.perf_counter() - wall0, ended_by=ENDED_BY_LIMIT)
     except BaseException as exc:  # noqa: BLE001 - a faulty plug-in ends its own run, nothing else
         if ctrl_c.real(exc):
             raise
@@ -453,11 +468,10 @@ def simulate(
         return s.result("failed", f"{label} raised {type(exc).__name__} in {stage}: {exc}", time.perf_counter() - wall0)
 
     update, telemetry = controller.update, controller.telemetry
-    observe, check, act, commit = s.observe, s.torque, s.act, s.commit
-    state = s.log.state
+    observe, check, act, record = s.observe, s.torque, s.act, s._record_telemetry
     monotonic = time.monotonic
     perf = time.perf_counter
-    update_started = [0.0, 0.0]  # perf_counter() at the start of the running update (0: none runs), its t
+    thread_time = time.thread_time
     countdown = 0  # callback calls until the next sample
 
     def sample() -> None:
@@ -465,30 +479,43 @@ def simulate(
         if row >= s.n_ctrl:
             return
         t, measured, ref = observe()
+        if not row:  # the first update may import and load: the load allowance
+            call[2], call[3] = limits.load_cpu_s, "first update"
+        elif row == 1:
+            state[CALL_CPU_LIMIT] = call[2] = timeout
+            call[3] = "update"
+        c0 = 0.0 if dog.active else thread_time()  # off the main thread: the CPU time is checked on return
         t0 = perf()
-        update_started[0], update_started[1] = t0, t
+        call[0], call[1] = t0, t
         state[UPDATE_T], state[UPDATE_STARTED] = t, monotonic()  # the heartbeat a supervising process reads
         try:
+            # The plug-in's calls, and the conversion of what they return (which may call its code).
             out = update(t, control_dt, measured, ref)
             tel = telemetry()
+            elapsed = perf() - t0
+            tau = check(out)
+            if tel:
+                record(row, tel)
         except Stop:
             raise
+        except Stopped as exc:
+            raise Stop("failed", exc.message, ended_by=ENDED_BY_LIMIT) from None
         except BaseException as exc:  # noqa: BLE001 - any failure of the plug-in ends its run
             if ctrl_c.real(exc):
                 raise
             what = " (not a Ctrl-C: the controller raised it itself)" if isinstance(exc, KeyboardInterrupt) else ""
             raise Stop("failed", f"{label} raised {type(exc).__name__}{what}: {exc}", exc) from None
         finally:
-            update_started[0] = 0.0
+            call[0] = 0.0
             state[UPDATE_STARTED] = 0.0
-        elapsed = perf() - t0
         s.controller_time += elapsed
-        tau = check(out)
-        if elapsed > timeout:
-            raise Stop("failed", f"{label} took {elapsed:.3f} s for one update at t = {t:.4f} s, far longer than "
-                                 f"its control period {control_dt:g} s (limit {timeout:g} s)")
+        if c0 and thread_time() - c0 > call[2]:
+            raise Stop("failed", _describe(label, control_dt, limits)(call, "cpu", thread_time() - c0),
+                       ended_by=ENDED_BY_LIMIT)
+        if dog.tripped:  # the plug-in caught the watchdog's exception and returned all the same
+            raise Stop("failed", dog.tripped, ended_by=ENDED_BY_LIMIT)
         act(tau)
-        commit(row, tel)
+        state[ROWS] = row + 1  # the row is committed: it now survives a crash of this process
         if progress is not None and row % progress_every == 0:
             progress(t)
 
@@ -500,18 +527,14 @@ def simulate(
         countdown = calls_per_period - 1
         sample()
 
-    status, message = "ok", ""
-    watchdog = _Watchdog(update_started, timeout, label, control_dt)
     try:
-        with ctrl_c, Callbacks(s, control_cb):
-            watchdog.start()
-            try:
-                s.advance(s.n_steps)
-            finally:
-                watchdog.stop()
+        with ctrl_c, Callbacks(s, control_cb), dog:
+            dog.start(min(timeout, limits.load_cpu_s, limits.hang_s))
+            s.advance(s.n_steps)
     except Stop as stop:
-        status, message = stop.status, stop.message
+        status, message, ended_by = stop.status, stop.message, stop.ended_by
     except KeyboardInterrupt as exc:
-        exc.result = s.result("failed", "interrupted (Ctrl-C)", time.perf_counter() - wall0)  # type: ignore[attr-defined]
+        exc.result = s.result("failed", "interrupted (Ctrl-C)", time.perf_counter() - wall0,  # type: ignore[attr-defined]
+                              ended_by="interrupt")
         raise
-    return s.result(status, message, time.perf_counter() - wall0)
+    return s.result(status, message, time.perf_counter() - wall0, ended_by=ended_by)

@@ -17,6 +17,8 @@ class SimResult:
     payload_mass: (N,) kg.  telemetry: name -> (N, ...) arrays of the controller's telemetry.
     status: "ok", "diverged" or "failed"; message says why; t_end: s, last simulated time.
     wall_time, controller_time: s of wall clock (not reproducible; kept apart from the metrics).
+    ended_by: what ended a run before its end (None: it ran to its end): "divergence", "controller",
+    "limit" (a limit of the runner, docs/limits.md), "interrupt" or "runner".
     """
 
     t: np.ndarray
@@ -35,14 +37,16 @@ class SimResult:
     t_end: float = 0.0
     wall_time: float = 0.0
     controller_time: float = 0.0
+    ended_by: str | None = None
 
     @property
     def n_rows(self) -> int:
         return int(self.t.shape[0])
 
     @classmethod
-    def empty(cls, status: str, message: str) -> SimResult:
+    def empty(cls, status: str, message: str, ended_by: str | None = None) -> SimResult:
         """A run that ended before its first sample (no rows)."""
         z2, z1 = np.zeros((0, 2)), np.zeros(0)
         return cls(t=z1, q=z2, qd=z2.copy(), qref=z2.copy(), qdref=z2.copy(), qddref=z2.copy(), tau=z2.copy(),
-                   tau_applied=z2.copy(), tau_d=z2.copy(), payload_mass=z1.copy(), status=status, message=message)
+                   tau_applied=z2.copy(), tau_d=z2.copy(), payload_mass=z1.copy(), status=status, message=message,
+                   ended_by=ended_by if ended_by is not None or status == "ok" else "controller")

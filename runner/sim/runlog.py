@@ -4,7 +4,8 @@ A run executed for a command logs into memory-mapped ``.npy`` files in a folder 
 process dies mid-run (a plug-in calls ``os._exit``, crashes in native code, or hangs and is killed),
 the rows written so far are still in the files, and the supervising process reads them back
 (:meth:`RunLog.open`) to report the run as failed with its data kept.  ``state`` holds the number of
-committed rows and a heartbeat: when the running update started (time.monotonic(), 0 when none runs).
+committed rows and a heartbeat: when the running plug-in call started (time.monotonic(), 0 when none
+runs), its simulated time, and its CPU-time limit (tt3000.runner.sim.limits).
 """
 
 from __future__ import annotations
@@ -18,9 +19,9 @@ import numpy as np
 
 #: Logged arrays: name -> number of columns (None: one value per row).
 FIELDS = {"q": 2, "qd": 2, "tau": 2, "tau_applied": 2, "tau_d": 2, "payload_mass": None}
-#: state[ROWS]: rows committed; state[UPDATE_STARTED]: monotonic s at the start of the running update
-#: (0: none runs); state[UPDATE_T]: its simulated time.
-ROWS, UPDATE_STARTED, UPDATE_T = 0, 1, 2
+#: state[ROWS]: rows committed; state[UPDATE_STARTED]: monotonic s at the start of the running plug-in
+#: call (0: none runs); state[UPDATE_T]: its simulated time; state[CALL_CPU_LIMIT]: its CPU-time limit, s.
+ROWS, UPDATE_STARTED, UPDATE_T, CALL_CPU_LIMIT = 0, 1, 2, 3
 _TEL_INDEX = "telemetry.json"
 
 
@@ -47,14 +48,18 @@ class RunLog:
 
     def add_telemetry(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
         """A new telemetry array (n_ctrl, *shape); in files, the index of names is rewritten atomically."""
-        arr = self._new(_file_name(name) + f"-{len(self.telemetry)}", (self.n_ctrl, *shape))
-        self.telemetry[name] = arr
+        return self.add_telemetry_all({name: shape})[name]
+
+    def add_telemetry_all(self, shapes: dict[str, tuple[int, ...]]) -> dict[str, np.ndarray]:
+        """New telemetry arrays, one per name; in files, the index of names is rewritten once, atomically."""
+        for name, shape in shapes.items():
+            self.telemetry[name] = self._new(_file_name(name) + f"-{len(self.telemetry)}", (self.n_ctrl, *shape))
         if self.folder is not None:
             index = {k: f"{_file_name(k)}-{i}.npy" for i, k in enumerate(self.telemetry)}
             tmp = self.folder / f".{_TEL_INDEX}.tmp"
             tmp.write_text(json.dumps(index), encoding="utf-8")
             tmp.replace(self.folder / _TEL_INDEX)
-        return arr
+        return self.telemetry
 
     @property
     def rows(self) -> int:

@@ -35,6 +35,7 @@ from tt3000.runner.config.suggest import close_matches, hint
 from tt3000.runner.config.suite import expand, group_of
 from tt3000.runner.execute.executor import BACKENDS, Backend, check_executor, make_executor, run_tasks
 from tt3000.runner.execute.progress import Progress
+from tt3000.runner.sim.limits import Stopped, bounded
 from tt3000.runner.studies.index import compact, done_metrics, index_rows, write_index
 
 SEED_RULES = ("derived", "literal")
@@ -442,9 +443,12 @@ def plan(spec: SweepSpec) -> list[dict[str, Any]]:
         for ppoint in _grid_points(entry.param_grid):
             params = {**base_params, **ppoint}
             try:
-                instantiate(entry.spec, params)
+                # in this process, before any worker exists: under the load allowance (docs/limits.md)
+                bounded(f"controller {entry.spec!r}: its import and constructor", instantiate, entry.spec, params)
             except RegistryError as exc:
                 raise InputError(str(exc) if entry.label == entry.spec else f"controller entry {entry.label!r}: {exc}") from None
+            except Stopped as exc:
+                raise InputError(f"{exc.message}; the sweep did not start") from None
             entry_name = entry.label + (f"[{','.join(f'{k}={compact(v)}' for k, v in ppoint.items())}]" if ppoint else "")
             for sel in spec.scenarios:
                 for spoint in set_points:

@@ -387,3 +387,18 @@ def test_a_sweep_leaves_no_process_of_its_runs_behind(plugin, tmp_path):
                 os.kill(pid, 9)
             except ProcessLookupError:
                 pass
+
+
+def test_ended_by_in_metrics_follows_the_status_unless_a_limit_ended_the_run():
+    from dataclasses import replace
+
+    from tt3000.runner.results.metrics import compute_metrics
+    from tt3000.runner.sim.result import SimResult
+
+    sc = load_scenario("paper", {"duration": 0.05})
+    ok = simulate(sc, __import__("tt3000.controllers.pd", fromlist=["PD"]).PD())
+    assert compute_metrics(ok, sc)["ended_by"] is None
+    assert compute_metrics(replace(ok, status="diverged", ended_by=None), sc)["ended_by"] == "divergence"
+    assert compute_metrics(replace(ok, status="failed", ended_by=None), sc)["ended_by"] == "controller"
+    assert compute_metrics(replace(ok, status="failed", ended_by="limit"), sc)["ended_by"] == "limit"
+    assert compute_metrics(SimResult.empty("failed", "x", "limit"), sc)["ended_by"] == "limit"

@@ -42,7 +42,7 @@ JOINT_KEYS = {
     "rms_error_deg_loaded", "rms_torque_after_transient", "max_torque_after_transient", "max_torque_startup",
     "max_torque_after_startup",
 }
-RUN_KEYS = {"status", "message", "t_end", "diverged_at", "rows", "supervisor_duty", "t1", "t2"}
+RUN_KEYS = {"status", "message", "ended_by", "t_end", "diverged_at", "rows", "supervisor_duty", "t1", "t2"}
 
 
 def scenario(rows, *, dt=DT, sim_dt=DT / 16, kind="cosine", frequency_hz=1.0, schedule=((0.0, 0.0),), duration=None):
@@ -111,7 +111,7 @@ def test_constant_error_and_torque_every_key():
                         scenario(n))
     assert set(m) == RUN_KEYS
     assert m["status"] == "ok" and m["message"] == "" and m["t_end"] == 3.0 and m["rows"] == 24
-    assert m["diverged_at"] is None and m["supervisor_duty"] is None
+    assert m["diverged_at"] is None and m["supervisor_duty"] is None and m["ended_by"] is None
     for j, name in enumerate(("t1", "t2")):
         assert set(m[name]) == JOINT_KEYS
         cr = math.radians(abs(c[j]))

@@ -151,7 +151,7 @@ def _worker_main(conn: Any, parent: int, token: str) -> None:
         task, out_root, log_dir = msg
         res = execute_task(task, out_root, log_dir=log_dir)
         # Whatever the plug-in started ends with its run (a child, a daemon; docs/limits.md).
-        reaper.end_run_processes(me, token, me)
+        reaper.end_run_processes(me, None, me)  # a subreaper: every descendant is in its tree
         reaper.reap_children()
         try:
             conn.send(res)

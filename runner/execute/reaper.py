@@ -61,9 +61,43 @@ def _has_token(pid: int, token: str) -> bool:
     return f"{TOKEN_ENV}={token}".encode() in env.split(b"\0")
 
 
+def _descendants_fast(root: int) -> set[int] | None:
+    """``root``'s descendants from /proc/PID/task/TID/children (no scan of every process); None where
+    the kernel does not provide those files."""
+    found: set[int] = set()
+    todo = [root]
+    while todo:
+        pid = todo.pop()
+        try:
+            tasks = list((_PROC / str(pid) / "task").iterdir())
+        except OSError:
+            continue
+        for task in tasks:
+            try:
+                text = (task / "children").read_text()
+            except FileNotFoundError:
+                if pid == root:
+                    return None
+                continue
+            except OSError:
+                continue
+            for c in map(int, text.split()):
+                if c not in found:
+                    found.add(c)
+                    todo.append(c)
+    return found
+
+
 def run_processes(root: int, token: str | None, session: int | None = None) -> set[int]:
     """The live processes of the run of worker ``root`` (``root`` itself not included): its descendants,
-    the members of ``session`` and the processes whose environment holds ``token``."""
+    the members of ``session`` and the processes whose environment holds ``token``.
+
+    For a live subreaper's own session (``root`` == ``session``, no token: the worker after a run) every
+    member is a descendant, so the children files suffice, with no scan of every process."""
+    if token is None and session == root == os.getpid():
+        fast = _descendants_fast(root)
+        if fast is not None:
+            return fast - {root}
     table = _table()
     children: dict[int, list[int]] = {}
     for pid, (ppid, _sid, _st) in table.items():

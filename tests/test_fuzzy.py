@@ -190,16 +190,16 @@ def test_separable_evaluation_is_cheap():
     def best(fn, reps=300):
         t = []
         for _ in range(5):
-            t0 = time.perf_counter()
+            t0 = time.thread_time()  # CPU time: waiting for a core on a loaded machine does not count
             for _ in range(reps):
                 fn()
-            t.append((time.perf_counter() - t0) / reps)
+            t.append((time.thread_time() - t0) / reps)
         return min(t)
 
     sep = best(lambda: g.basis_view(x))
     full = best(lambda: g.basis_full(x), reps=100)
     assert sep < full
-    assert sep < 100e-6  # ~8 us on the project's 2-core machines
+    assert sep < 100e-6  # ~8 us of CPU on the project's 2-core machines
 
 
 @pytest.mark.parametrize(

@@ -222,12 +222,11 @@ def test_serve_web_port_in_use_is_an_error_naming_the_port(rrd):
         busy.bind(("127.0.0.1", 0))
         busy.listen()
         port = busy.getsockname()[1]
-        t0 = time.monotonic()
+        # an error naming the port (a server that hung would end in the start timeout's error instead)
         with pytest.raises(viewer.ViewerError, match=rf"port {port} \(web viewer\).*in use"):
             viewer.serve_web(rrd, port=port)
         with pytest.raises(viewer.ViewerError, match=rf"port {port} \(gRPC\).*in use"):
             viewer.serve_web(rrd, port=_free_port(), grpc_port=port)
-        assert time.monotonic() - t0 < 5, "an error, not a hang"
     assert not _live(f"--web-viewer-port {port} ") and not _live(f"--port {port}")
 
 

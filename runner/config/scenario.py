@@ -154,10 +154,10 @@ SCHEMA: tuple[Key, ...] = (
        "(sensing.encoder_side); the angle is measured as floor(angle / quantum) x quantum, quantum = 2 pi / cpr on "
        "the link, 2 pi / (cpr x drive.gear_ratio) on the motor; 0 = off (the exact angle)", low=0, high=2**40,
        omit_default=True),
-    _K("sensing", "encoder_side", "choice", "link", "", "where the encoder sits: link (after the gear) or motor "
+    _K("sensing", "encoder_side", "str", "link", "", "where the encoder sits: link (after the gear) or motor "
        "(before it; reads the motor's angle, with [elasticity] the rotor's own)", choices=ENCODER_SIDES,
        omit_default=True),
-    _K("sensing", "velocity", "choice", "true", "", "the measured qd: true, or difference (as a drive does: the "
+    _K("sensing", "velocity", "str", "true", "", "the measured qd: true, or difference (as a drive does: the "
        "backward difference of the measured angle over control_dt, through a first-order low-pass)",
        choices=VELOCITY_SOURCES, omit_default=True),
     _K("sensing", "velocity_filter_hz", "float", math.inf, "Hz", "corner frequency of the differenced velocity's "
@@ -171,26 +171,26 @@ SCHEMA: tuple[Key, ...] = (
     _K("drive", "ripple_fraction", "float", 0.0, "", "torque ripple as a fraction of the torque: tau (1 + r sin(p N "
        "theta)), theta the motor's angle on the joint scale, N = gear_ratio, p = ripple_per_rev", low=0.0, high=0.5,
        omit_default=True),
-    _K("drive", "ripple_nm", "vec", [0.0, 0.0], "N m", "torque ripple independent of the torque (cogging, on the "
+    _K("drive", "ripple_nm", "vector", [0.0, 0.0], "N m", "torque ripple independent of the torque (cogging, on the "
        "joint side): + A sin(p N theta)", low=0.0, high=100.0, omit_default=True),
     _K("drive", "ripple_per_rev", "int", 2, "1/rev", "ripple periods per motor revolution (default: a harmonic "
        "drive's two per wave-generator revolution)", low=1, high=1000, omit_default=True),
-    _K("friction", "static_ratio", "vec", [1.0, 1.0], "", "Stribeck friction: break-away (static) level F_s / F_c "
+    _K("friction", "static_ratio", "vector", [1.0, 1.0], "", "Stribeck friction: break-away (static) level F_s / F_c "
        "of each direction's Coulomb level; F = [F_c + (F_s - F_c) exp(-(qd / v_s)^2)] sign(qd) + viscous "
        "(1 = off)", low=1.0, high=5.0, omit_default=True),
-    _K("friction", "stribeck_velocity", "vec", [0.05, 0.05], "rad/s", "Stribeck velocity v_s (the decay from F_s to "
+    _K("friction", "stribeck_velocity", "vector", [0.05, 0.05], "rad/s", "Stribeck velocity v_s (the decay from F_s to "
        "F_c); with sim_dt it must keep the decay's explicit anti-damping stable (docs/plant.md)", low=0.0, high=10.0,
        open_low=True, omit_default=True),
-    _K("elasticity", "stiffness", "vec", [math.inf, math.inf], "N m/rad", "joint elasticity: the gear as a spring "
+    _K("elasticity", "stiffness", "vector", [math.inf, math.inf], "N m/rad", "joint elasticity: the gear as a spring "
        "between a motor rotor and the link (a two-mass joint; the motor's torque and the drive's friction act on the "
        "rotor, the disturbance and payload on the link); inf = rigid (off)", low=0.0, high=1e8, open_low=True,
        inf_ok=True, omit_default=True),
-    _K("elasticity", "damping", "vec", [0.0, 0.0], "N m s/rad", "the gear's damping, parallel to its stiffness",
+    _K("elasticity", "damping", "vector", [0.0, 0.0], "N m s/rad", "the gear's damping, parallel to its stiffness",
        low=0.0, high=1e4, omit_default=True),
-    _K("elasticity", "rotor_inertia", "vec", [0.02, 0.027052], "kg m^2", "the rotor's inertia on the joint scale, moved "
+    _K("elasticity", "rotor_inertia", "vector", [0.02, 0.027052], "kg m^2", "the rotor's inertia on the joint scale, moved "
        "from the rigid model's armature (T2, at most 0.027052) or link 1's own inertia (T1, at most 0.02) to the rotor",
        low=0.0, high=0.027052, open_low=True, omit_default=True),
-    _K("elasticity", "backlash", "vec", [0.0, 0.0], "rad", "play of the gear (total, on the joint scale): the spring "
+    _K("elasticity", "backlash", "vector", [0.0, 0.0], "rad", "play of the gear (total, on the joint scale): the spring "
        "acts only outside a dead zone of this width (needs a finite stiffness)", low=0.0, high=0.05,
        omit_default=True),
 )

@@ -33,7 +33,8 @@ class Task:
     resolved scenario data (``Scenario.data``), scenario_source and scenario_name: where it came from.
     identity: a study's run only: what identifies it (written to run.json; a rerun starts clean).
     record: write recording.rrd.  csv: the time series as CSV instead of Parquet.  keep_result: return
-    the SimResult too.  study: the study's own labels of the run (a sweep's entry, case, group, ...), not
+    the SimResult too.  check_only: construct and configure the controller, write
+    nothing (the check ``tt3000 run`` makes before it touches --out).  study: the study's own labels of the run (a sweep's entry, case, group, ...), not
     read by the executor.  Checked when built: a field of the wrong type or an unusable run_id raises
     ValueError naming the field.
     """
@@ -48,6 +49,7 @@ class Task:
     record: bool = False
     csv: bool = False
     keep_result: bool = False
+    check_only: bool = False
     study: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -64,7 +66,7 @@ class Task:
                 raise ValueError(f"Task.{name}: expected a dict, got {type(getattr(self, name)).__name__}")
         if self.identity is not None and not isinstance(self.identity, dict):
             raise ValueError(f"Task.identity: expected a dict or None, got {type(self.identity).__name__}")
-        for name in ("record", "csv", "keep_result"):
+        for name in ("record", "csv", "keep_result", "check_only"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"Task.{name}: expected true or false, got {getattr(self, name)!r}")
 
@@ -75,10 +77,10 @@ class Task:
         return cls(run_id, controller, params, scenario.data, scenario.source, scenario.name, **options)
 
 
-def failed_metrics(task: Task, message: str) -> dict[str, Any]:
-    """metrics.json of a run that could not run to a result."""
+def failed_metrics(task: Task, message: str, ended_by: str = "controller") -> dict[str, Any]:
+    """metrics.json of a run that could not run to a result; ``ended_by`` as in compute_metrics."""
     return {
-        "status": "failed", "message": message, "t_end": 0.0, "diverged_at": None, "rows": 0,
+        "status": "failed", "message": message, "ended_by": ended_by, "t_end": 0.0, "diverged_at": None, "rows": 0,
         "controller": task.controller, "scenario": task.scenario_name,
         "suite_version": task.scenario.get("suite_version"), "timing": {},
     }
@@ -100,6 +102,7 @@ def execute_task(task: Task, out_root: str | None, return_files: bool = False,
     """
     from tt3000.runner.config.scenario import from_dict
     from tt3000.runner.execute.experiment import execute, prepare
+    from tt3000.runner.sim.limits import ENDED_BY_LIMIT, Stopped, bounded
 
     with _RUN_LOCK:  # MuJoCo callbacks are process-global: one run at a time per process
         tmp = tempfile.mkdtemp(prefix="tt3000-run-") if return_files else None
@@ -114,12 +117,23 @@ def execute_task(task: Task, out_root: str | None, return_files: bool = False,
             result = None
             try:
                 scenario = from_dict(task.scenario, task.scenario_source)
-                prep = prepare(task.controller, task.params, scenario)
+                # The plug-in's import, constructor and configure, under the load allowance (docs/limits.md).
+                prep = bounded(f"controller '{task.controller}': its import, constructor and configure", prepare,
+                               task.controller, task.params, scenario)
+            except Stopped as exc:
+                metrics = failed_metrics(task, exc.message, ENDED_BY_LIMIT)
             except InputError as exc:
-                metrics = failed_metrics(task, f"bad input: {exc}")
+                if task.check_only:
+                    return {"run_id": task.run_id, "status": "bad_input", "message": str(exc),
+                            "error": type(exc).__name__, "metrics": None, "files": None, "result": None}
+                metrics = failed_metrics(task, f"bad input: {exc}", "input")
             except Exception as exc:  # noqa: BLE001 - a broken plug-in fails its run only
                 metrics = failed_metrics(task, f"preparing the run raised {type(exc).__name__}: {exc}")
             else:
+                if task.check_only:
+                    # a configure that raised is the run's own failure: the run records it (config.json too)
+                    return {"run_id": task.run_id, "status": "ok", "message": prep.fault or "", "metrics": None,
+                            "files": None, "result": None}
                 try:
                     result, metrics = execute(prep, out_dir, record=task.record,
                                               log_dir=Path(log_dir) if log_dir else None, csv=task.csv)
@@ -127,7 +141,7 @@ def execute_task(task: Task, out_root: str | None, return_files: bool = False,
                     raise
                 except Exception as exc:  # noqa: BLE001
                     tb = traceback.format_exception_only(type(exc), exc)[-1].strip()
-                    metrics = failed_metrics(task, f"the run raised {tb}")
+                    metrics = failed_metrics(task, f"the run raised {tb}", "runner")
             if out_dir is not None and not (out_dir / "metrics.json").exists():
                 write_json(out_dir / "metrics.json", metrics)
             files = None

@@ -1,0 +1,135 @@
+"""Repetitive control (Hara, Yamamoto, Omata and Nakano 1988), sampled, as a plug-in on a PD base law.
+
+    tau[k]    = Kp e[k] + Kd e_dot[k] + tau_ff[k] + u_rc[k],   e = q_m - q,   tau_fb = Kp e + Kd e_dot
+    u_rc[k]   = g * sum_i q_i (u_rc[k-N+i] + k_rc tau_fb[k-N+d+i]),   i = -1, 0, 1,   (q_-1, q_0, q_1) = (a, 1-2a, a)
+
+with N = period / dt samples (the task's period, designer knowledge: default 1 s), a zero-phase
+low-pass Q (weight a, gain g <= 1: Hara's modified repetitive controller, Q < 1 for robustness) and a
+phase lead of d = lead / dt samples.  tau_ff is the nominal eq. 4.2 inverse dynamics along the
+reference (or none).  Equations, deviations from the source, measurements: docs/repetitive.md.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar
+
+import numpy as np
+
+from tt3000.controllers.base import ArmInfo, ConfigError, ControllerBase, JointState, Param, Reference
+
+__all__ = ["Repetitive", "q_filter", "samples"]
+
+
+def samples(seconds: float, dt: float, name: str) -> int:
+    """seconds / dt as a whole number of samples; ConfigError naming the parameter when it is not one."""
+    n = round(seconds / dt)
+    if abs(n * dt - seconds) > 1e-6 * max(seconds, dt):
+        raise ConfigError(f"parameter '{name}': {seconds:g} s is not a whole number of control periods "
+                          f"(dt = {dt:g} s, {seconds / dt:.4f} periods); choose a multiple of dt")
+    return int(n)
+
+
+def q_filter(m: int, gain: float) -> np.ndarray:
+    """Taps (2m + 1,) of the zero-phase Q filter: a Hann window of half-width m normalised to DC gain ``gain``.
+
+    m = 0: Q = gain; m = 1: gain (1/4, 1/2, 1/4), the classical three-tap filter of digital repetitive control.
+    """
+    i = np.arange(-m, m + 1)
+    w = 1.0 + np.cos(np.pi * i / (m + 1))
+    return gain * w / w.sum()
+
+
+class Repetitive(ControllerBase):
+    """Repetitive control with a zero-phase Q filter and phase lead, added to PD + nominal feedforward."""
+
+    name = "repetitive"
+    description = "repetitive control (Hara et al. 1988): periodic memory with Q filter, on PD + nominal feedforward"
+    params: ClassVar[dict[str, Param]] = {
+        "kp": Param(1500.0, "base PD proportional gain, N m/rad (one or per joint)", kind="vector", low=0.0,
+                    tune=(50.0, 2e4)),
+        "kd": Param(40.0, "base PD derivative gain, N m s/rad (one or per joint)", kind="vector", low=0.0,
+                    tune=(1.0, 60.0)),
+        "feedforward": Param("nominal", "base feedforward: 'nominal' (eq. 4.2 inverse dynamics with friction "
+                             "along the reference) or 'none'", kind="str", choices=("nominal", "none")),
+        "period": Param(1.0, "period of the task (reference and disturbance), s; a whole number of control periods",
+                        low=1e-3, high=100.0),
+        "k_rc": Param(0.5, "learning gain on the base law's feedback torque, dimensionless (one or per joint)",
+                      kind="vector", low=0.0, high=2.0, tune=(0.05, 1.5)),
+        "q_gain": Param(1.0, "gain g of the Q filter, dimensionless (1: no forgetting; < 1 forgets)", low=0.0, high=1.0,
+                        tune=(0.9, 1.0)),
+        "q_width": Param(0.01, "half-width m dt of the zero-phase Hann Q filter, s (rounded to whole control periods; "
+                         "0: no filter, one period: (1/4, 1/2, 1/4))", low=0.0, high=0.2, tune=(0.001, 0.05)),
+        "lead": Param(0.005, "phase lead d dt of the learning, s (rounded to whole control periods)", low=0.0,
+                      high=1.0, tune=(0.0, 0.03)),
+    }
+
+    def __init__(self, **params: Any) -> None:
+        super().__init__(**params)
+        self._dt = math.nan
+
+    def configure(self, arm: ArmInfo) -> None:
+        super().configure(arm)
+        n = arm.n
+        self.kp = self.vector("kp", n)
+        self.kd = self.vector("kd", n)
+        self.k_rc = self.vector("k_rc", n)
+        self._ff = self.p["feedforward"] == "nominal"
+        self._model = arm.nominal
+        lim = np.asarray(arm.torque_limit, dtype=float)
+        self._limit = lim if np.any(np.isfinite(lim)) else None
+        self._set_dt(arm.control_dt)
+
+    def _set_dt(self, dt: float) -> None:
+        N = samples(self.p["period"], dt, "period")
+        d = round(self.p["lead"] / dt)
+        m = round(self.p["q_width"] / dt)
+        if d + m > N - 1:
+            raise ConfigError(f"parameters 'period', 'lead', 'q_width': the learning reads tau_fb[k - N + d + m], which "
+                              f"must be in the past: need d + m <= N - 1 samples, got N = {N}, d = {d}, m = {m} "
+                              f"(dt = {dt:g} s); shorten lead or q_width")
+        self._dt, self.N, self.d, self.m = dt, N, d, m
+        self.q_taps = q_filter(m, self.p["q_gain"])
+        self._offsets = np.arange(-m, m + 1)
+        # Ring buffers of absolute sample index k (slot k mod size), zero before the first period.
+        self._size = N + m + 1
+        self._U = np.zeros((self._size, self.arm.n))  # u_rc[k]
+        self._E = np.zeros((self._size, self.arm.n))  # tau_fb[k]
+        self._k = 0
+        self._u = np.zeros(self.arm.n)
+        self._fb = np.zeros(self.arm.n)
+
+    def reset(self, t: float, state: JointState) -> None:
+        self._U[:] = 0.0
+        self._E[:] = 0.0
+        self._k = 0
+        self._u = np.zeros(self.arm.n)
+        self._fb = np.zeros(self.arm.n)
+
+    def memory(self) -> np.ndarray:
+        """u_rc over the last N samples, oldest first, (N, n) N m: the learned periodic torque."""
+        k, size = self._k, self._size
+        return self._U[[(j % size) for j in range(k - self.N, k)]].copy()
+
+    def update(self, t: float, dt: float, state: JointState, ref: Reference) -> np.ndarray:
+        if dt != self._dt:
+            self._set_dt(dt)
+        k, N, d, size = self._k, self.N, self.d, self._size
+        fb = self.kp * (ref.q_m - state.q) + self.kd * (ref.qd_m - state.qd)
+        self._E[k % size] = fb
+        # u_rc[j] and tau_fb[j + d], one period back, over the Q filter's taps.  A negative index (before
+        # k = 0) falls on a slot of index >= k + 1, not yet written since the reset: it reads 0, as it must.
+        j = k - N + self._offsets
+        u = self.q_taps @ (self._U[j % size] + self.k_rc * self._E[(j + d) % size])
+        self._U[k % size] = u
+        tau = fb + u
+        if self._ff:
+            tau = tau + self._model.inverse_dynamics(ref.q_m, ref.qd_m, ref.qdd_m)
+        if self._limit is not None:
+            tau = np.clip(tau, -self._limit, self._limit)
+        self._k = k + 1
+        self._u, self._fb = u, fb
+        return tau
+
+    def telemetry(self) -> dict[str, Any]:
+        return {"u_rc": self._u.copy(), "tau_fb": self._fb.copy()}

@@ -19,6 +19,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from tt3000.controllers.base import ArmInfo, ConfigError, ControllerBase, JointState, Param, Reference
+from tt3000.controllers.computed_torque import _eigen_floor
 
 __all__ = ["LADRC", "current_estimator_gains", "euler_gains"]
 
@@ -44,22 +45,23 @@ class LADRC(ControllerBase):
     name = "ladrc"
     description = "linear ADRC (Gao): per-joint extended state observer, bandwidth-parameterised gains"
     params: ClassVar[dict[str, Param]] = {
-        "wc": Param(40.0, "controller bandwidth w_c, rad/s: kp = w_c^2, kd = 2 w_c (one or per joint)",
+        "wc": Param(60.0, "controller bandwidth w_c, rad/s: kp = w_c^2, kd = 2 w_c (one or per joint)",
                     kind="vector", low=0.0, high=1e4, tune=(5.0, 150.0)),
-        "wo": Param(400.0, "observer bandwidth w_o, rad/s: ESO poles at -w_o, triple (one or per joint)",
+        "wo": Param(800.0, "observer bandwidth w_o, rad/s: ESO poles at -w_o, triple (one or per joint)",
                     kind="vector", low=1e-3, high=1e5, tune=(30.0, 3000.0)),
         "discretisation": Param("zoh", "ESO in discrete time: 'zoh' (exact model, current estimator, poles "
                                 "exp(-w_o dt)) or 'euler' (continuous ESO by explicit Euler, needs w_o dt < 2)",
                                 kind="str", choices=("zoh", "euler")),
-        "b0": Param("constant", "b0 = 1 / inertia: 'constant' (nominal M diagonal at q2 = b0_q2, as Gao) or "
-                    "'online' (nominal M(q) diagonal at the measured q, floored at inertia_floor)",
-                    kind="str", choices=("constant", "online")),
+        "b0": Param("matrix", "b0 = 1 / inertia: 'constant' (nominal M diagonal at q2 = b0_q2, as Gao), "
+                    "'online' (nominal M(q) diagonal at the measured q) or 'matrix' (tau = M_hat(q) (u0 - z3), "
+                    "the nominal M(q) with its eigenvalues floored: decoupling); floored at inertia_floor",
+                    kind="str", choices=("constant", "online", "matrix")),
         "b0_q2": Param(math.pi / 4.0, "q2 at which the nominal M diagonal gives a constant b0, rad",
                        low=-math.pi, high=math.pi),
         "b0_scale": Param(1.0, "factor on the nominal inertia used for b0 (b0 = 1 / (b0_scale M_ii)), dimensionless",
                           low=0.05, high=20.0, tune=(0.5, 3.0)),
-        "inertia_floor": Param(0.05, "lower bound of the inertia M_ii used for b0, kg m^2 (eq. 4.2's M11 can "
-                               "reach -0.02 at q2 = 180 deg)", low=1e-4, high=10.0),
+        "inertia_floor": Param(0.05, "lower bound of the inertia M_ii (or of M_hat's eigenvalues, 'matrix') used "
+                               "for b0, kg m^2 (eq. 4.2's M is indefinite for |q2| < 25.4 deg)", low=1e-4, high=10.0),
     }
 
     def __init__(self, **params: Any) -> None:
@@ -76,7 +78,9 @@ class LADRC(ControllerBase):
         self.kp = self.wc * self.wc
         self.kd = 2.0 * self.wc
         self._euler = self.p["discretisation"] == "euler"
-        self._online = self.p["b0"] == "online"
+        self._online = self.p["b0"] != "constant"
+        self._matrix = self.p["b0"] == "matrix"
+        self.M0 = np.eye(n)
         self._model = arm.nominal
         self._scale = self.p["b0_scale"]
         self._floor = self.p["inertia_floor"]
@@ -89,8 +93,11 @@ class LADRC(ControllerBase):
         self._tau = np.zeros(n)
 
     def _b0(self, q: np.ndarray) -> np.ndarray:
-        inertia = np.diag(self._model.mass_matrix(q)) * self._scale
-        return 1.0 / np.maximum(inertia, self._floor)
+        M = self._model.mass_matrix(q) * self._scale
+        if self.p["b0"] == "matrix":
+            self.M0 = _eigen_floor(M, self._floor)
+            return 1.0 / np.diag(self.M0)
+        return 1.0 / np.maximum(np.diag(M), self._floor)
 
     def _set_dt(self, dt: float) -> None:
         if self._euler and np.any(self.wo * dt >= 2.0):
@@ -117,10 +124,18 @@ class LADRC(ControllerBase):
         if not self._euler:  # current estimator: correct the prediction with this period's measurement
             z = z + L * innov
         u0 = self.kp * (ref.q_m - z[0]) + self.kd * (ref.qd_m - z[1]) + ref.qdd_m
-        tau = (u0 - z[2]) / b0
-        if self._limit is not None:  # the ESO must see the torque actually applied
-            tau = np.clip(tau, -self._limit, self._limit)
-        a = z[2] + b0 * tau  # the acceleration the model predicts over the period
+        if self._matrix:
+            v = u0 - z[2]
+            tau = self.M0 @ v
+            if self._limit is not None:  # the ESO must see the torque actually applied
+                tau = np.clip(tau, -self._limit, self._limit)
+                v = np.linalg.solve(self.M0, tau)
+        else:
+            tau = (u0 - z[2]) / b0
+            if self._limit is not None:
+                tau = np.clip(tau, -self._limit, self._limit)
+            v = b0 * tau
+        a = z[2] + v  # the acceleration the model predicts over the period
         if self._euler:
             nz = np.array([z[0] + dt * (z[1] + L[0] * innov), z[1] + dt * (a + L[1] * innov), z[2] + dt * L[2] * innov])
         else:
@@ -132,5 +147,6 @@ class LADRC(ControllerBase):
 
     def telemetry(self) -> dict[str, Any]:
         z = self._zc
-        return {"z1": z[0].copy(), "z2": z[1].copy(), "z3": z[2].copy(), "f_torque": z[2] / self.b0,
+        f = self.M0 @ z[2] if self._matrix else z[2] / self.b0
+        return {"z1": z[0].copy(), "z2": z[1].copy(), "z3": z[2].copy(), "f_torque": f,
                 "b0": self.b0.copy()}

@@ -60,7 +60,7 @@ class Repetitive(ControllerBase):
                         tune=(0.9, 1.0)),
         "q_width": Param(0.01, "half-width m dt of the zero-phase Hann Q filter, s (rounded to whole control periods; "
                          "0: no filter, one period: (1/4, 1/2, 1/4))", low=0.0, high=0.2, tune=(0.001, 0.05)),
-        "lead": Param(0.005, "phase lead d dt of the learning, s (rounded to whole control periods)", low=0.0,
+        "lead": Param(0.01, "phase lead d dt of the learning, s (rounded to whole control periods)", low=0.0,
                       high=1.0, tune=(0.0, 0.03)),
     }
 

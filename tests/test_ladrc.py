@@ -15,6 +15,8 @@ A1, A2, A3 = 0.653, 0.204, 0.335  # eq. 4.2 as printed (a4 = a2)
 
 
 def configured(dt=0.001, torque_limit=math.inf, **params):
+    """Gao's per-joint constant b0 unless b0 is given (the default is the decoupling 'matrix')."""
+    params.setdefault("b0", "constant")
     c = LADRC(**params)
     c.configure(nominal_arm_info(dt, torque_limit))
     return c
@@ -142,6 +144,39 @@ def test_the_observer_sees_the_clipped_torque():
     np.testing.assert_allclose(c.z[1], dt * c.b0 * tau, rtol=1e-12)  # z2 = dt b0 tau_applied, not the unclipped
 
 
+def test_matrix_b0_decouples_with_the_floored_nominal_inertia():
+    """b0 = 'matrix': tau = M0(q) (u0 - z3), M0 = eq. 4.2's M(q) with eigenvalues floored; the ESO sees M0^-1 tau."""
+    dt, floor = 0.001, 0.05
+    for q2 in (0.2, 1.2):  # indefinite (erratum) and positive definite
+        c = configured(dt, b0="matrix", wc=30.0, wo=300.0, inertia_floor=floor, b0_scale=1.3)
+        st = JointState([0.1, q2], [0.2, -0.1])
+        c.reset(0.0, st)
+        ref = Reference([0.3, q2 - 0.1], [1.0, 0.5], [4.0, -3.0])
+        tau = c.update(dt, dt, st, ref)
+        c2 = math.cos(q2)
+        M = 1.3 * np.array([[A1 + 2 * A3 * c2, A2 + A3 * c2], [A2 + A3 * c2, A2]])
+        w, V = np.linalg.eigh(M)
+        assert (w[0] < floor) == (q2 == 0.2)
+        M0 = (V * np.maximum(w, floor)) @ V.T
+        z = np.array([st.q, st.qd, np.zeros(2)])  # innovation 0: the corrected estimate is the reset one
+        u0 = 900.0 * (ref.q_m - z[0]) + 60.0 * (ref.qd_m - z[1]) + ref.qdd_m
+        np.testing.assert_allclose(tau, M0 @ u0, rtol=1e-10)
+        np.testing.assert_allclose(c.z[1], st.qd + dt * np.linalg.solve(M0, tau), rtol=1e-10)
+        np.testing.assert_allclose(c.telemetry()["b0"], 1.0 / np.diag(M0), rtol=1e-12)
+    # clipped: the ESO sees M0^-1 of the applied torque
+    c = configured(dt, torque_limit=2.0, b0="matrix", wc=50.0)
+    st = JointState([0.0, 1.0], [0.0, 0.0])
+    c.reset(0.0, st)
+    tau = c.update(dt, dt, st, Reference([1.0, 0.0], [0.0, 0.0], [0.0, 0.0]))
+    np.testing.assert_array_equal(np.abs(tau), [2.0, 2.0])
+    np.testing.assert_allclose(c.z[1], dt * np.linalg.solve(c.M0, tau), rtol=1e-10)
+
+
+def test_defaults():
+    c = LADRC()
+    assert (c.p["b0"], c.p["wc"], c.p["wo"], c.p["discretisation"]) == ("matrix", 60.0, 800.0, "zoh")
+
+
 def test_euler_stability_limit_is_a_config_error_naming_wo():
     with pytest.raises(ConfigError, match=r"parameter 'wo'.*w_o dt >= 2"):
         configured(0.004, wo=500.0, discretisation="euler")
@@ -158,7 +193,7 @@ def test_bad_parameters_name_the_key():
         LADRC(omega=1.0)
 
 
-@pytest.mark.parametrize("params", [{}, {"discretisation": "euler", "wo": 300.0}, {"b0": "online"}])
+@pytest.mark.parametrize("params", [{}, {"discretisation": "euler", "wo": 300.0}, {"b0": "online"}, {"b0": "constant"}])
 def test_contract(params):
     check_controller(LADRC, **params)
     check_controller("ladrc", **params)

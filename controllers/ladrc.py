@@ -1,14 +1,16 @@
 """Linear active disturbance rejection control (Gao 2003; Han 2009), one extended state observer per joint.
 
-Each joint is treated as qdd_i = f_i + b0_i tau_i, with f_i everything else (coupling, friction,
-disturbance, model error).  A third-order ESO on the measured position estimates (q_i, qd_i, f_i):
+Each joint is treated as qdd_i = f_i + b0_i u_i, with f_i everything else (coupling, friction,
+disturbance, model error).  A third-order ESO on the measured position estimates (q_i, qd_i, f_i), its
+error poles at -w_o (triple: gains 3 w_o, 3 w_o^2, w_o^3, Gao's bandwidth parameterisation), and
 
-    ESO error poles at -w_o (triple), i.e. gains (3 w_o, 3 w_o^2, w_o^3) (bandwidth parameterisation)
-    u0 = w_c^2 (q_m - z1) + 2 w_c (qd_m - z2) + qdd_m,   tau = (u0 - z3) / b0
+    u = w_c^2 (q_m - z1) + 2 w_c (qd_m - z2) + qdd_m - z3,   tau = u / b0   (or M0(q) u: b0 = 'matrix')
 
 Sampled at the control period: by default the exact (ZOH) discrete model with a current estimator whose
 error poles are exp(-w_o dt) (triple); 'euler' integrates the continuous ESO by explicit Euler (poles at
-1 - w_o dt, stable for w_o dt < 2).  Equations, deviations from the sources, measurements: docs/ladrc.md.
+1 - w_o dt, stable for w_o dt < 2).  The default b0 = 'matrix' decouples the joints with eq. 4.2's M(q)
+(eigenvalues floored), a deviation from Gao's per-joint constant b0 that the arm's coupling needs.
+Equations, deviations from the sources, measurements: docs/ladrc.md.
 """
 
 from __future__ import annotations

@@ -17,6 +17,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from tt3000.controllers.base import ArmInfo, ConfigError, ControllerBase, JointState, Param, Reference
+from tt3000.controllers.computed_torque import _eigen_floor
 
 __all__ = ["Repetitive", "q_filter", "samples"]
 
@@ -50,6 +51,15 @@ class Repetitive(ControllerBase):
                     tune=(50.0, 2e4)),
         "kd": Param(40.0, "base PD derivative gain, N m s/rad (one or per joint)", kind="vector", low=0.0,
                     tune=(1.0, 60.0)),
+        "base": Param("pd", "the stabilising base law: 'pd' (torque-space kp, kd) or 'computed_torque' "
+                      "(M0(q) (ct_kp e + ct_kv e_dot), M0 eq. 4.2's M with eigenvalues floored)", kind="str",
+                      choices=("pd", "computed_torque")),
+        "ct_kp": Param(500.0, "computed-torque base: proportional gain, 1/s^2 (one or per joint)", kind="vector",
+                       low=0.0, tune=(50.0, 5000.0)),
+        "ct_kv": Param(45.0, "computed-torque base: derivative gain, 1/s (one or per joint)", kind="vector", low=0.0,
+                       tune=(5.0, 150.0)),
+        "inertia_floor": Param(0.05, "computed-torque base: lower bound of M0's eigenvalues, kg m^2", low=1e-4,
+                               high=10.0),
         "feedforward": Param("nominal", "base feedforward: 'nominal' (eq. 4.2 inverse dynamics with friction "
                              "along the reference) or 'none'", kind="str", choices=("nominal", "none")),
         "period": Param(1.0, "period of the task (reference and disturbance), s; a whole number of control periods",
@@ -75,6 +85,9 @@ class Repetitive(ControllerBase):
         self.kd = self.vector("kd", n)
         self.k_rc = self.vector("k_rc", n)
         self._ff = self.p["feedforward"] == "nominal"
+        self._ct = self.p["base"] == "computed_torque"
+        self.ct_kp = self.vector("ct_kp", n)
+        self.ct_kv = self.vector("ct_kv", n)
         self._model = arm.nominal
         lim = np.asarray(arm.torque_limit, dtype=float)
         self._limit = lim if np.any(np.isfinite(lim)) else None
@@ -115,7 +128,12 @@ class Repetitive(ControllerBase):
         if dt != self._dt:
             self._set_dt(dt)
         k, N, d, size = self._k, self.N, self.d, self._size
-        fb = self.kp * (ref.q_m - state.q) + self.kd * (ref.qd_m - state.qd)
+        e, e_dot = ref.q_m - state.q, ref.qd_m - state.qd
+        if self._ct:
+            M0 = _eigen_floor(self._model.mass_matrix(state.q), self.p["inertia_floor"])
+            fb = M0 @ (self.ct_kp * e + self.ct_kv * e_dot)
+        else:
+            fb = self.kp * e + self.kd * e_dot
         self._E[k % size] = fb
         # u_rc[j] and tau_fb[j + d], one period back, over the Q filter's taps.  A negative index (before
         # k = 0) falls on a slot of index >= k + 1, not yet written since the reset: it reads 0, as it must.
@@ -123,7 +141,9 @@ class Repetitive(ControllerBase):
         u = self.q_taps @ (self._U[j % size] + self.k_rc * self._E[(j + d) % size])
         self._U[k % size] = u
         tau = fb + u
-        if self._ff:
+        if self._ff and self._ct:  # computed torque: M0(q) qdd_m + h(q, qd) + F(qd_m)
+            tau = tau + M0 @ ref.qdd_m + self._model.bias(state.q, state.qd) + self._model.friction.torque(ref.qd_m)
+        elif self._ff:  # PD: the nominal inverse dynamics along the reference
             tau = tau + self._model.inverse_dynamics(ref.q_m, ref.qd_m, ref.qdd_m)
         if self._limit is not None:
             tau = np.clip(tau, -self._limit, self._limit)

@@ -149,6 +149,25 @@ def test_feedforward_is_the_nominal_inverse_dynamics_and_the_limit_clips():
                                   [3.0, -3.0])
 
 
+def test_computed_torque_base_by_hand():
+    """base = 'computed_torque': tau_fb = M0 (ct_kp e + ct_kv e_dot), feedforward M0 qdd_m + h(q, qd) + F(qd_m)."""
+    arm = nominal_arm_info(0.001)
+    nom = arm.nominal
+    floor = 0.05
+    for q2, ff in ((0.2, "nominal"), (1.1, "none")):  # 0.2 rad: eq. 4.2's M is indefinite, the floor acts
+        c = configured(base="computed_torque", ct_kp=[400.0, 300.0], ct_kv=[30.0, 20.0], feedforward=ff,
+                       inertia_floor=floor)
+        st, ref = JointState([0.2, q2], [0.3, -0.2]), Reference([0.25, q2 + 0.1], [-0.5, 0.6], [1.5, -2.0])
+        c.reset(0.0, st)
+        w, V = np.linalg.eigh(nom.mass_matrix(st.q))
+        assert (w[0] < floor) == (q2 == 0.2)
+        M0 = (V * np.maximum(w, floor)) @ V.T
+        fb = M0 @ (np.array([400.0, 300.0]) * (ref.q_m - st.q) + np.array([30.0, 20.0]) * (ref.qd_m - st.qd))
+        want = fb + (M0 @ ref.qdd_m + nom.bias(st.q, st.qd) + nom.friction.torque(ref.qd_m) if ff == "nominal" else 0.0)
+        np.testing.assert_allclose(c.update(0.0, 0.001, st, ref), want, rtol=1e-10)
+        np.testing.assert_allclose(c.telemetry()["tau_fb"], fb, rtol=1e-10)
+
+
 def test_period_must_be_whole_control_periods_and_the_lead_in_the_past():
     assert samples(1.0, 0.004, "period") == 250 and samples(1.0, 0.0002, "period") == 5000
     with pytest.raises(ConfigError, match=r"parameter 'period'.*whole number of control periods"):
@@ -162,7 +181,8 @@ def test_period_must_be_whole_control_periods_and_the_lead_in_the_past():
         Repetitive(memory=3)
 
 
-@pytest.mark.parametrize("params", [{}, {"q_width": 0.0, "q_gain": 0.95, "lead": 0.0}, {"feedforward": "none"}])
+@pytest.mark.parametrize("params", [{}, {"q_width": 0.0, "q_gain": 0.95, "lead": 0.0}, {"feedforward": "none"},
+                                    {"base": "computed_torque"}])
 def test_contract(params):
     check_controller(Repetitive, **params)
     check_controller("repetitive", **params)

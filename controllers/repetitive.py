@@ -70,6 +70,8 @@ class Repetitive(ControllerBase):
                         tune=(0.9, 1.0)),
         "q_width": Param(0.01, "half-width m dt of the zero-phase Hann Q filter, s (rounded to whole control periods; "
                          "0: no filter, one period: (1/4, 1/2, 1/4))", low=0.0, high=0.2, tune=(0.001, 0.05)),
+        "learn_after": Param(0.5, "time after the reset before the memory records the feedback torque, s (whole "
+                             "control periods, rounded up; keeps the start-up transient out of the memory)", low=0.0, high=1e3),
         "lead": Param(0.01, "phase lead d dt of the learning, s (rounded to whole control periods)", low=0.0,
                       high=1.0, tune=(0.0, 0.03)),
     }
@@ -102,6 +104,7 @@ class Repetitive(ControllerBase):
                               f"must be in the past: need d + m <= N - 1 samples, got N = {N}, d = {d}, m = {m} "
                               f"(dt = {dt:g} s); shorten lead or q_width")
         self._dt, self.N, self.d, self.m = dt, N, d, m
+        self._k_learn = math.ceil(self.p["learn_after"] / dt - 1e-9)  # first sample (from the reset) recorded
         self.q_taps = q_filter(m, self.p["q_gain"])
         self._offsets = np.arange(-m, m + 1)
         # Ring buffers of absolute sample index k (slot k mod size), zero before the first period.
@@ -134,7 +137,7 @@ class Repetitive(ControllerBase):
             fb = M0 @ (self.ct_kp * e + self.ct_kv * e_dot)
         else:
             fb = self.kp * e + self.kd * e_dot
-        self._E[k % size] = fb
+        self._E[k % size] = fb if k >= self._k_learn else 0.0
         # u_rc[j] and tau_fb[j + d], one period back, over the Q filter's taps.  A negative index (before
         # k = 0) falls on a slot of index >= k + 1, not yet written since the reset: it reads 0, as it must.
         j = k - N + self._offsets

@@ -40,7 +40,7 @@ def test_learning_update_by_hand_and_the_memory_is_n_samples():
     N, d, m = 12, 3, 2
     kp, kd, krc = np.array([300.0, 200.0]), np.array([10.0, 4.0]), np.array([0.6, 0.3])
     c = configured(dt, kp=kp.tolist(), kd=kd.tolist(), k_rc=krc.tolist(), period=period, lead=lead, q_width=width,
-                   q_gain=0.9, feedforward="none")
+                   q_gain=0.9, feedforward="none", learn_after=0.0035)
     assert (c.N, c.d, c.m) == (N, d, m)
     taps = q_filter(m, 0.9)
     rng = np.random.default_rng(1)
@@ -49,21 +49,24 @@ def test_learning_update_by_hand_and_the_memory_is_n_samples():
     qm, qdm = rng.normal(0, 0.1, (K, 2)), rng.normal(0, 1, (K, 2))
     c.reset(0.0, JointState(q[0], qd[0]))
     fb = kp * (qm - q) + kd * (qdm - qd)
+    learned = fb * (np.arange(K) >= 4)[:, None]  # learn_after = 3.5 ms: the memory records from k = 4 on
     u = np.zeros((K, 2))
     at = lambda a, j: a[j] if j >= 0 else np.zeros(2)  # noqa: E731 - zero before the first sample
     for k in range(K):
-        u[k] = sum(taps[i + m] * (at(u, k - N + i) + krc * at(fb, k - N + d + i)) for i in range(-m, m + 1))
+        u[k] = sum(taps[i + m] * (at(u, k - N + i) + krc * at(learned, k - N + d + i)) for i in range(-m, m + 1))
         tau = c.update(k * dt, dt, JointState(q[k], qd[k]), Reference(qm[k], qdm[k], np.zeros(2)))
         np.testing.assert_allclose(tau, fb[k] + u[k], rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(c.telemetry()["u_rc"], u[k], rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(c.memory(), u[K - N:], rtol=1e-12, atol=1e-12)
-    assert np.all(u[: N - m - d] == 0.0)  # nothing is learned before a period has passed
+    assert np.all(u[: N - m - d + 4] == 0.0)  # nothing is learned before a period has passed
+    assert np.any(u[N - m - d + 4] != 0.0)
 
 
 def test_an_impulse_comes_back_exactly_one_period_later_minus_the_lead():
     """Q = 1, k_rc = 1: a feedback torque at one sample k0 only returns as u_rc at k0 + N - d, then every N."""
     dt, N, d = 0.001, 50, 4
-    c = configured(dt, kp=100.0, kd=0.0, k_rc=1.0, period=N * dt, lead=d * dt, q_width=0.0, feedforward="none")
+    c = configured(dt, kp=100.0, kd=0.0, k_rc=1.0, period=N * dt, lead=d * dt, q_width=0.0, feedforward="none",
+                   learn_after=0.0)
     c.reset(0.0, JointState([0.0, 0.0], [0.0, 0.0]))
     k0 = 7
     out = []
@@ -102,7 +105,7 @@ def _periodic(t):
     return np.array([30 * math.sin(s) + 10 * math.sin(3 * s + 1.0), 8 * math.sin(s + 0.3) + 4 * math.cos(2 * s)])
 
 
-GAINS = {"kp": 400.0, "kd": 40.0, "k_rc": 0.5, "lead": 0.01, "feedforward": "none"}
+GAINS = {"kp": 400.0, "kd": 40.0, "k_rc": 0.5, "lead": 0.01, "feedforward": "none", "learn_after": 0.0}
 
 
 def test_converges_period_over_period_on_a_periodic_disturbance():
@@ -147,6 +150,23 @@ def test_feedforward_is_the_nominal_inverse_dynamics_and_the_limit_clips():
     c.reset(0.0, st)
     np.testing.assert_array_equal(c.update(0.0, 0.001, st, Reference([1.0, -1.0], [0.0, 0.0], [0.0, 0.0])),
                                   [3.0, -3.0])
+
+
+def test_learn_after_keeps_the_start_up_transient_out_and_counts_from_the_reset():
+    """From the reset's time t0: feedback before t0 + learn_after is never replayed."""
+    dt, N = 0.001, 20
+    c = configured(dt, kp=100.0, kd=0.0, k_rc=1.0, period=N * dt, lead=0.0, q_width=0.0, feedforward="none",
+                   learn_after=0.005)
+    t0 = 3.0
+    c.reset(t0, JointState([0.0, 0.0], [0.0, 0.0]))
+    e = 0.01
+    out = []
+    for k in range(2 * N):
+        tau = c.update(t0 + k * dt, dt, JointState([0.0, 0.0], [0.0, 0.0]), Reference([e, 0.0], [0.0, 0.0], [0.0, 0.0]))
+        out.append(tau[0] - 100.0 * e)
+    out = np.array(out)
+    np.testing.assert_array_equal(out[:N + 5], 0.0)  # the first 5 samples (t - t0 < 5 ms) are not recorded
+    np.testing.assert_allclose(out[N + 5:], 1.0, rtol=1e-12)
 
 
 def test_computed_torque_base_by_hand():

@@ -1,12 +1,12 @@
-"""Repetitive control (Hara, Yamamoto, Omata and Nakano 1988), sampled, as a plug-in on a PD base law.
+"""Repetitive control (Hara, Yamamoto, Omata and Nakano 1988), sampled, as a plug-in on a stabilising base law.
 
-    tau[k]    = Kp e[k] + Kd e_dot[k] + tau_ff[k] + u_rc[k],   e = q_m - q,   tau_fb = Kp e + Kd e_dot
-    u_rc[k]   = g * sum_i q_i (u_rc[k-N+i] + k_rc tau_fb[k-N+d+i]),   i = -1, 0, 1,   (q_-1, q_0, q_1) = (a, 1-2a, a)
+    tau[k]  = tau_fb[k] + tau_ff[k] + u_rc[k],   tau_fb = Kp e + Kd e_dot (base 'pd'; or computed torque)
+    u_rc[k] = sum_i q_i (u_rc[k-N+i] + k_rc tau_fb[k-N+d+i]),   i = -m..m   (q: zero-phase Hann, DC gain g)
 
-with N = period / dt samples (the task's period, designer knowledge: default 1 s), a zero-phase
-low-pass Q (weight a, gain g <= 1: Hara's modified repetitive controller, Q < 1 for robustness) and a
-phase lead of d = lead / dt samples.  tau_ff is the nominal eq. 4.2 inverse dynamics along the
-reference (or none).  Equations, deviations from the source, measurements: docs/repetitive.md.
+N = period / dt samples (the task's period, designer knowledge: default 1 s), d = lead / dt samples of
+phase lead, Q < 1 at high frequencies for robustness (Hara's modified repetitive controller).  tau_ff is
+eq. 4.2's inverse dynamics along the reference (or none); the memory records tau_fb only after
+``learn_after``.  Equations, deviations from the source, measurements: docs/repetitive.md.
 """
 
 from __future__ import annotations

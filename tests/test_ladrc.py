@@ -204,3 +204,21 @@ def test_declared_tune_ranges_inside_the_allowed_ranges():
         if p.tune is not None:
             lo, hi = p.tune
             assert (p.low is None or lo >= p.low) and (p.high is None or hi <= p.high), name
+
+
+# -- closed loop on the simulated arm (docs/ladrc.md's claims) ------------------------------------
+
+
+def test_on_paper_it_rejects_the_disturbance_and_gaos_form_loses_its_margin_first():
+    from tt3000.runner.config.scenario import load_scenario
+    from tt3000.runner.results.metrics import compute_metrics
+    from tt3000.runner.sim.loop import simulate
+
+    sc = load_scenario("paper", {"duration": 3.0})
+    res = simulate(sc, LADRC())
+    m = compute_metrics(res, sc)
+    assert res.status == "ok"
+    # 100 N m at 1 Hz: about 3 f' / (w_o w_c^2) = 0.18 deg on T2 (docs/ladrc.md); a PD leaves degrees
+    assert m["t1"]["rms_error_deg_last_period"] < 0.15 and m["t2"]["rms_error_deg_last_period"] < 0.4
+    assert simulate(sc, LADRC(b0="constant", wc=40.0, wo=400.0)).status == "ok"
+    assert simulate(sc, LADRC(b0="constant", wc=40.0, wo=600.0)).status == "diverged"  # the coupling's price

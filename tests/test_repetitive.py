@@ -213,3 +213,24 @@ def test_declared_tune_ranges_inside_the_allowed_ranges():
         if p.tune is not None:
             lo, hi = p.tune
             assert (p.low is None or lo >= p.low) and (p.high is None or hi <= p.high), name
+
+
+# -- closed loop on the simulated arm (docs/repetitive.md's claims) -------------------------------
+
+
+def test_on_the_arm_it_learns_the_periodic_disturbance_and_not_the_incommensurate_one():
+    from tt3000.runner.config.scenario import load_scenario
+    from tt3000.runner.results.metrics import compute_metrics
+    from tt3000.runner.sim.loop import simulate
+
+    def last(name, **params):
+        sc = load_scenario(name, {"duration": 7.0})
+        res = simulate(sc, Repetitive(**params))
+        assert res.status == "ok"
+        m = compute_metrics(res, sc)
+        return np.array([m["t1"]["rms_error_deg_last_period"], m["t2"]["rms_error_deg_last_period"]])
+
+    learned, base = last("suite-disturbance-100pct"), last("suite-disturbance-100pct", k_rc=0.0)
+    assert np.all(learned < 0.1) and np.all(base > 1.0), (learned, base)  # 100 N m at 1 Hz: learned away
+    inc, inc_base = last("suite-disturbance-incommensurate"), last("suite-disturbance-incommensurate", k_rc=0.0)
+    assert np.all(inc > 0.9 * inc_base), (inc, inc_base)  # at sqrt(2) Hz learning does not help

@@ -23,7 +23,7 @@ import numpy as np
 from tt3000.controllers.base import ArmInfo, ConfigError, ControllerBase, JointState, Param, Reference
 from tt3000.controllers.computed_torque import _eigen_floor
 
-__all__ = ["LADRC", "current_estimator_gains", "euler_gains"]
+__all__ = ["LADRC", "current_estimator_gains", "euler_gains", "reduced_gains"]
 
 
 def current_estimator_gains(w_o: np.ndarray, dt: float) -> np.ndarray:
@@ -33,6 +33,19 @@ def current_estimator_gains(w_o: np.ndarray, dt: float) -> np.ndarray:
     """
     beta = np.exp(-np.asarray(w_o, dtype=float) * dt)
     return np.array([1.0 - beta**3, 1.5 * (1.0 - beta) ** 2 * (1.0 + beta) / dt, (1.0 - beta) ** 3 / (dt * dt)])
+
+
+def reduced_gains(w_o: np.ndarray, dt: float, euler: bool) -> np.ndarray:
+    """Gains (3, n) of the reduced-order ESO on (qd, f) from the measured velocity (row 0, position, is 0).
+
+    Error poles at -w_o (double): continuous (2 w_o, w_o^2) for 'euler'; for 'zoh' the current estimator
+    (1 - beta^2, (1 - beta)^2 / dt), beta = exp(-w_o dt), whose error matrix has the double pole beta.
+    """
+    w = np.asarray(w_o, dtype=float)
+    if euler:
+        return np.array([np.zeros_like(w), 2.0 * w, w * w])
+    beta = np.exp(-w * dt)
+    return np.array([np.zeros_like(w), 1.0 - beta**2, (1.0 - beta) ** 2 / dt])
 
 
 def euler_gains(w_o: np.ndarray) -> np.ndarray:
@@ -51,6 +64,9 @@ class LADRC(ControllerBase):
                     kind="vector", low=0.0, high=1e4, tune=(5.0, 150.0)),
         "wo": Param(800.0, "observer bandwidth w_o, rad/s: ESO poles at -w_o, triple (one or per joint)",
                     kind="vector", low=1e-3, high=1e5, tune=(30.0, 3000.0)),
+        "eso": Param("full", "'full': third-order ESO on the measured position (Gao); 'reduced': second-order ESO "
+                     "on (qd, f) from the measured velocity, the position measured", kind="str",
+                     choices=("full", "reduced")),
         "discretisation": Param("zoh", "ESO in discrete time: 'zoh' (exact model, current estimator, poles "
                                 "exp(-w_o dt)) or 'euler' (continuous ESO by explicit Euler, needs w_o dt < 2)",
                                 kind="str", choices=("zoh", "euler")),
@@ -80,6 +96,7 @@ class LADRC(ControllerBase):
         self.kp = self.wc * self.wc
         self.kd = 2.0 * self.wc
         self._euler = self.p["discretisation"] == "euler"
+        self._reduced = self.p["eso"] == "reduced"
         self._online = self.p["b0"] != "constant"
         self._matrix = self.p["b0"] == "matrix"
         self.M0 = np.eye(n)
@@ -106,7 +123,10 @@ class LADRC(ControllerBase):
             raise ConfigError(f"parameter 'wo': the Euler ESO is unstable for w_o dt >= 2 (w_o = {self.wo.tolist()} "
                               f"rad/s, dt = {dt:g} s); lower wo below {2.0 / dt:g} or use discretisation = 'zoh'")
         self._dt = dt
-        self.L = euler_gains(self.wo) if self._euler else current_estimator_gains(self.wo, dt)
+        if self._reduced:
+            self.L = reduced_gains(self.wo, dt, self._euler)
+        else:
+            self.L = euler_gains(self.wo) if self._euler else current_estimator_gains(self.wo, dt)
 
     def reset(self, t: float, state: JointState) -> None:
         # Initial estimate: the measured position and velocity, no disturbance.
@@ -122,7 +142,11 @@ class LADRC(ControllerBase):
         if self._online:
             self.b0 = self._b0(state.q)
         b0, L, z = self.b0, self.L, self.z
-        innov = state.q - z[0]
+        if self._reduced:  # the velocity is the measurement, the position is taken as measured
+            innov = state.qd - z[1]
+            z = np.array([state.q, z[1], z[2]])
+        else:
+            innov = state.q - z[0]
         if not self._euler:  # current estimator: correct the prediction with this period's measurement
             z = z + L * innov
         u0 = self.kp * (ref.q_m - z[0]) + self.kd * (ref.qd_m - z[1]) + ref.qdd_m

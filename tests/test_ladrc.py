@@ -78,8 +78,9 @@ def _error_runs(c, joint, dt, steps):
     The plant is sampled as the observer models it: exactly (ZOH) for 'zoh', by explicit Euler for 'euler' (on
     the exact plant Euler's truncation error adds a term driven by tau, so its error is not autonomous)."""
     euler = c.p["discretisation"] == "euler"
+    reduced = c.p["eso"] == "reduced"  # then the state is (qd, f): the position is measured, not estimated
     runs = []
-    for j in range(3):
+    for j in (1, 2) if reduced else range(3):
         e0 = np.eye(3)[j]
         x = np.zeros((3, 2))  # true (q, qd, f) of both joints
         x[2, joint] = e0[2]
@@ -90,17 +91,19 @@ def _error_runs(c, joint, dt, steps):
             tau = c.update(k * dt, dt, JointState(x[0], x[1]), Reference(np.zeros(2), np.zeros(2), np.zeros(2)))
             acc = x[2] + c.b0 * tau
             x = np.array([x[0] + dt * x[1] + (0.0 if euler else 0.5 * dt * dt * acc), x[1] + dt * acc, x[2]])
-            errs.append((x - c.z)[:, joint])  # c.z: the prediction for the next period
-        runs.append((e0, errs))
+            errs.append((x - c.z)[1:, joint] if reduced else (x - c.z)[:, joint])  # c.z: the next prediction
+        runs.append((e0[1:] if reduced else e0, errs))
     return runs
 
 
+@pytest.mark.parametrize("eso", ["full", "reduced"])
 @pytest.mark.parametrize("disc, wo, dt", [("zoh", 300.0, 0.001), ("zoh", 900.0, 0.004), ("euler", 300.0, 0.001),
                                           ("euler", 1500.0, 0.001)])
-def test_observer_error_has_the_poles_its_bandwidth_places(disc, wo, dt):
+def test_observer_error_has_the_poles_its_bandwidth_places(disc, wo, dt, eso):
     """On the sampled plant the prediction error obeys e[k+1] = A e[k]; A's characteristic polynomial is
-    (z - exp(-w_o dt))^3 for 'zoh', (z - (1 - w_o dt))^3 for 'euler' (the image of Gao's (s + w_o)^3)."""
-    c = configured(dt, wo=wo, wc=10.0, discretisation=disc)
+    (z - exp(-w_o dt))^3 for 'zoh', (z - (1 - w_o dt))^3 for 'euler' (the image of Gao's (s + w_o)^3); the
+    reduced-order ESO on (qd, f) has the same pole, double."""
+    c = configured(dt, wo=wo, wc=10.0, discretisation=disc, eso=eso)
     steps = 12
     runs = _error_runs(c, 1, dt, steps)
     # e[1] = A e[0] for the three unit errors gives A column by column; the later errors must be its powers
@@ -110,17 +113,20 @@ def test_observer_error_has_the_poles_its_bandwidth_places(disc, wo, dt):
         scale = np.abs(want).max(axis=0)  # round-off is relative to each component's largest value
         assert np.all(np.abs(np.array(errs) - want) <= 1e-8 * scale), (disc, e0)
     pole = math.exp(-wo * dt) if disc == "zoh" else 1.0 - wo * dt
-    np.testing.assert_allclose(np.poly(A), np.poly([pole] * 3), atol=1e-9)
+    order = 2 if eso == "reduced" else 3
+    assert A.shape == (order, order)
+    np.testing.assert_allclose(np.poly(A), np.poly([pole] * order), atol=1e-9)
     # and the continuous error matrix of Gao's gains has the triple pole -w_o
     b1, b2, b3 = 3 * wo, 3 * wo**2, wo**3
     Ae = np.array([[-b1, 1.0, 0.0], [-b2, 0.0, 1.0], [-b3, 0.0, 0.0]])
     np.testing.assert_allclose(np.poly(Ae) / np.poly([-wo] * 3), 1.0, rtol=1e-9)
 
 
-def test_observer_tracks_a_constant_disturbance_and_the_loop_settles():
+@pytest.mark.parametrize("eso", ["full", "reduced"])
+def test_observer_tracks_a_constant_disturbance_and_the_loop_settles(eso):
     """Exact decoupled plant with a constant unknown f: z3 -> f, and q -> q_m (the ESO cancels f)."""
     dt = 0.001
-    c = configured(dt, wc=20.0, wo=200.0)
+    c = configured(dt, wc=20.0, wo=200.0, eso=eso)
     f = np.array([-40.0, 25.0])  # rad/s^2
     x = np.zeros((3, 2))
     x[2] = f
@@ -193,7 +199,8 @@ def test_bad_parameters_name_the_key():
         LADRC(omega=1.0)
 
 
-@pytest.mark.parametrize("params", [{}, {"discretisation": "euler", "wo": 300.0}, {"b0": "online"}, {"b0": "constant"}])
+@pytest.mark.parametrize("params", [{}, {"discretisation": "euler", "wo": 300.0}, {"b0": "online"}, {"b0": "constant"},
+                                    {"eso": "reduced"}])
 def test_contract(params):
     check_controller(LADRC, **params)
     check_controller("ladrc", **params)
@@ -222,3 +229,21 @@ def test_on_paper_it_rejects_the_disturbance_and_gaos_form_loses_its_margin_firs
     assert m["t1"]["rms_error_deg_last_period"] < 0.15 and m["t2"]["rms_error_deg_last_period"] < 0.4
     assert simulate(sc, LADRC(b0="constant", wc=40.0, wo=400.0)).status == "ok"
     assert simulate(sc, LADRC(b0="constant", wc=40.0, wo=600.0)).status == "diverged"  # the coupling's price
+
+
+def test_reduced_order_law_by_hand():
+    """eso = 'reduced': the measured q in the P term, the ESO corrects (qd, f) with the measured velocity."""
+    dt, wc, wo = 0.001, 25.0, 200.0
+    c = configured(dt, wc=wc, wo=wo, eso="reduced")
+    q0, qd0 = np.array([0.2, -0.1]), np.array([0.5, 0.3])
+    c.reset(0.0, JointState(q0, qd0))
+    q, qd = np.array([0.21, -0.09]), np.array([0.7, 0.1])
+    ref = Reference([0.3, 0.0], [1.0, -1.0], [2.0, 3.0])
+    tau = c.update(dt, dt, JointState(q, qd), ref)
+    beta = math.exp(-wo * dt)
+    v_hat = qd0 + (1 - beta**2) * (qd - qd0)
+    f_hat = (1 - beta) ** 2 / dt * (qd - qd0)
+    u = wc**2 * (ref.q_m - q) + 2 * wc * (ref.qd_m - v_hat) + ref.qdd_m - f_hat
+    np.testing.assert_allclose(tau, u / c.b0, rtol=1e-12)
+    np.testing.assert_allclose(c.telemetry()["z1"], q, rtol=0)  # the position is the measurement
+    np.testing.assert_allclose(c.z[1:], [v_hat + dt * (f_hat + u), f_hat], rtol=1e-12)

@@ -77,7 +77,7 @@ class LADRC(ControllerBase):
         "b0_q2": Param(math.pi / 4.0, "q2 at which the nominal M diagonal gives a constant b0, rad",
                        low=-math.pi, high=math.pi),
         "b0_scale": Param(1.0, "factor on the nominal inertia used for b0 (b0 = 1 / (b0_scale M_ii)), dimensionless",
-                          low=0.05, high=20.0, tune=(0.5, 3.0)),
+                          low=0.05, high=20.0, tune=(0.2, 2.0)),
         "inertia_floor": Param(0.05, "lower bound of the inertia M_ii (or of M_hat's eigenvalues, 'matrix') used "
                                "for b0, kg m^2 (eq. 4.2's M is indefinite for |q2| < 25.4 deg)", low=1e-4, high=10.0),
     }

@@ -21,7 +21,6 @@ from typing import Any, ClassVar
 import numpy as np
 
 from tt3000.controllers.base import ArmInfo, ConfigError, ControllerBase, JointState, Param, Reference
-from tt3000.controllers.computed_torque import _eigen_floor
 
 __all__ = ["LADRC", "current_estimator_gains", "euler_gains", "reduced_gains"]
 
@@ -95,28 +94,35 @@ class LADRC(ControllerBase):
         self.wo = self.vector("wo", n)
         self.kp = self.wc * self.wc
         self.kd = 2.0 * self.wc
+        self._kp, self._kd = tuple(self.kp.tolist()), tuple(self.kd.tolist())
         self._euler = self.p["discretisation"] == "euler"
         self._reduced = self.p["eso"] == "reduced"
         self._online = self.p["b0"] != "constant"
         self._matrix = self.p["b0"] == "matrix"
-        self.M0 = np.eye(n)
-        self._model = arm.nominal
-        self._scale = self.p["b0_scale"]
+        nom = arm.nominal
+        sc = self.p["b0_scale"]
+        self._a = (sc * nom.a1, sc * nom.a2, sc * nom.a3, sc * nom.a4)
         self._floor = self.p["inertia_floor"]
-        self.b0 = self._b0(np.array([0.0, self.p["b0_q2"]]))
+        self._set_inertia(self.p["b0_q2"])
         lim = np.asarray(arm.torque_limit, dtype=float)
-        self._limit = lim if np.any(np.isfinite(lim)) else None
+        self._limit = tuple(lim.tolist()) if np.any(np.isfinite(lim)) else None
         self._set_dt(arm.control_dt)
-        self.z = np.zeros((3, n))
-        self._zc = self.z
-        self._tau = np.zeros(n)
+        self._zl = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]  # per joint (z1, z2, z3): the prediction for this period
+        self._zcl = [list(z) for z in self._zl]  # the estimate the last torque was computed from
 
-    def _b0(self, q: np.ndarray) -> np.ndarray:
-        M = self._model.mass_matrix(q) * self._scale
-        if self.p["b0"] == "matrix":
-            self.M0 = _eigen_floor(M, self._floor)
-            return 1.0 / np.diag(self.M0)
-        return 1.0 / np.maximum(np.diag(M), self._floor)
+    def _set_inertia(self, q2: float) -> None:
+        """The inertia the input gain is built from, at q2: M0 (matrix) or diag(M_hat) floored; b0, M0 arrays."""
+        a1, a2, a3, a4 = self._a
+        c = math.cos(q2)
+        m11, m12, m22 = a1 + 2.0 * a3 * c, a2 + a3 * c, a4
+        fl = self._floor
+        if self._matrix:
+            m11, m12, m22 = _floor2(m11, m12, m22, fl)
+        else:
+            m11, m12, m22 = max(m11, fl), 0.0, max(m22, fl)
+        self._m = (m11, m12, m22)
+        self.M0 = np.array([[m11, m12], [m12, m22]])
+        self.b0 = np.array([1.0 / m11, 1.0 / m22])
 
     def _set_dt(self, dt: float) -> None:
         if self._euler and np.any(self.wo * dt >= 2.0):
@@ -127,52 +133,82 @@ class LADRC(ControllerBase):
             self.L = reduced_gains(self.wo, dt, self._euler)
         else:
             self.L = euler_gains(self.wo) if self._euler else current_estimator_gains(self.wo, dt)
+        self._Ll = [tuple(self.L[:, i].tolist()) for i in range(2)]
+
+    @property
+    def z(self) -> np.ndarray:
+        """The observer's prediction for the next period, (3, n): rows z1 (rad), z2 (rad/s), z3 (rad/s^2)."""
+        return np.array(self._zl).T
 
     def reset(self, t: float, state: JointState) -> None:
         # Initial estimate: the measured position and velocity, no disturbance.
-        self.z = np.array([state.q, state.qd, np.zeros_like(state.q)], dtype=float)
-        self._tau = np.zeros_like(self.z[0])
-        self._zc = self.z
+        q, qd = state.q.tolist(), state.qd.tolist()
+        self._zl = [[q[i], qd[i], 0.0] for i in range(2)]
+        self._zcl = [list(z) for z in self._zl]
         if self._online:
-            self.b0 = self._b0(state.q)
+            self._set_inertia(q[1])
 
     def update(self, t: float, dt: float, state: JointState, ref: Reference) -> np.ndarray:
         if dt != self._dt:
             self._set_dt(dt)
+        q, qd = state.q.tolist(), state.qd.tolist()
         if self._online:
-            self.b0 = self._b0(state.q)
-        b0, L, z = self.b0, self.L, self.z
-        if self._reduced:  # the velocity is the measurement, the position is taken as measured
-            innov = state.qd - z[1]
-            z = np.array([state.q, z[1], z[2]])
-        else:
-            innov = state.q - z[0]
-        if not self._euler:  # current estimator: correct the prediction with this period's measurement
-            z = z + L * innov
-        u0 = self.kp * (ref.q_m - z[0]) + self.kd * (ref.qd_m - z[1]) + ref.qdd_m
-        if self._matrix:
-            v = u0 - z[2]
-            tau = self.M0 @ v
-            if self._limit is not None:  # the ESO must see the torque actually applied
-                tau = np.clip(tau, -self._limit, self._limit)
-                v = np.linalg.solve(self.M0, tau)
-        else:
-            tau = (u0 - z[2]) / b0
-            if self._limit is not None:
-                tau = np.clip(tau, -self._limit, self._limit)
-            v = b0 * tau
-        a = z[2] + v  # the acceleration the model predicts over the period
-        if self._euler:
-            nz = np.array([z[0] + dt * (z[1] + L[0] * innov), z[1] + dt * (a + L[1] * innov), z[2] + dt * L[2] * innov])
-        else:
-            nz = np.array([z[0] + dt * z[1] + 0.5 * dt * dt * a, z[1] + dt * a, z[2]])
-        self._zc = z  # the estimate this period's torque was computed from
-        self.z = nz
-        self._tau = tau
-        return tau
+            self._set_inertia(q[1])
+        qm, qdm, qddm = ref.q_m.tolist(), ref.qd_m.tolist(), ref.qdd_m.tolist()
+        euler, reduced = self._euler, self._reduced
+        zc, innov, u = [], [0.0, 0.0], [0.0, 0.0]
+        for i in range(2):
+            z1, z2, z3 = self._zl[i]
+            l1, l2, l3 = self._Ll[i]
+            if reduced:  # the velocity is the measurement, the position is taken as measured
+                e = qd[i] - z2
+                z1 = q[i]
+            else:
+                e = q[i] - z1
+            if not euler:  # current estimator: correct the prediction with this period's measurement
+                z1, z2, z3 = z1 + l1 * e, z2 + l2 * e, z3 + l3 * e
+            innov[i] = e
+            zc.append([z1, z2, z3])
+            u[i] = self._kp[i] * (qm[i] - z1) + self._kd[i] * (qdm[i] - z2) + qddm[i] - z3
+        m11, m12, m22 = self._m
+        tau1 = m11 * u[0] + m12 * u[1]  # M0 u (matrix) or u / b0 (diagonal: m12 = 0)
+        tau2 = m12 * u[0] + m22 * u[1]
+        v1, v2 = u
+        lim = self._limit
+        if lim is not None:  # the ESO must see the torque actually applied
+            c1, c2 = min(max(tau1, -lim[0]), lim[0]), min(max(tau2, -lim[1]), lim[1])
+            if c1 != tau1 or c2 != tau2:
+                tau1, tau2 = c1, c2
+                det = m11 * m22 - m12 * m12
+                v1, v2 = (m22 * tau1 - m12 * tau2) / det, (m11 * tau2 - m12 * tau1) / det
+        for i, v in ((0, v1), (1, v2)):
+            z1, z2, z3 = zc[i]
+            l1, l2, l3 = self._Ll[i]
+            acc = z3 + v  # the acceleration the model predicts over the period
+            if euler:
+                e = innov[i]
+                self._zl[i] = [z1 + dt * (z2 + l1 * e), z2 + dt * (acc + l2 * e), z3 + dt * l3 * e]
+            else:
+                self._zl[i] = [z1 + dt * z2 + 0.5 * dt * dt * acc, z2 + dt * acc, z3]
+        self._zcl = zc
+        return np.array([tau1, tau2])
 
     def telemetry(self) -> dict[str, Any]:
-        z = self._zc
-        f = self.M0 @ z[2] if self._matrix else z[2] / self.b0
-        return {"z1": z[0].copy(), "z2": z[1].copy(), "z3": z[2].copy(), "f_torque": f,
-                "b0": self.b0.copy()}
+        (a1, a2, a3), (b1, b2, b3) = self._zcl
+        m11, m12, m22 = self._m
+        return {"z1": np.array([a1, b1]), "z2": np.array([a2, b2]), "z3": np.array([a3, b3]),
+                "f_torque": np.array([m11 * a3 + m12 * b3, m12 * a3 + m22 * b3]), "b0": self.b0.copy()}
+
+
+def _floor2(a: float, b: float, d: float, floor: float) -> tuple[float, float, float]:
+    """The symmetric [[a, b], [b, d]] with its eigenvalues raised to at least floor (same eigenvectors)."""
+    half_tr, r = 0.5 * (a + d), math.hypot(0.5 * (a - d), b)
+    lo, hi = half_tr - r, half_tr + r
+    if lo >= floor:
+        return a, b, d
+    if r == 0.0:
+        return max(lo, floor), 0.0, max(lo, floor)
+    lo2, hi2 = max(lo, floor), max(hi, floor)
+    # M = lo P_lo + hi P_hi with P_hi = (M - lo I) / (hi - lo); the floored matrix is lo2 (I - P_hi) + hi2 P_hi
+    w = (hi2 - lo2) / (hi - lo)
+    return lo2 + w * (a - lo), w * b, lo2 + w * (d - lo)

@@ -82,6 +82,8 @@ class Repetitive(ControllerBase):
 
     def configure(self, arm: ArmInfo) -> None:
         super().configure(arm)
+        if arm.n != 2:
+            raise ConfigError(f"Repetitive: the feedforward is the two-link eq. 4.2 model (2 joints), got {arm.n}")
         n = arm.n
         self.kp = self.vector("kp", n)
         self.kd = self.vector("kd", n)
@@ -91,6 +93,9 @@ class Repetitive(ControllerBase):
         self.ct_kp = self.vector("ct_kp", n)
         self.ct_kv = self.vector("ct_kv", n)
         self._model = arm.nominal
+        nom, fr = arm.nominal, arm.nominal.friction
+        self._abcd = (nom.a1, nom.a2, nom.a3, nom.a4)
+        self._fr = tuple(tuple(x.tolist()) for x in (fr.fv_plus, fr.fc_plus, fr.fv_minus, fr.fc_minus))
         lim = np.asarray(arm.torque_limit, dtype=float)
         self._limit = lim if np.any(np.isfinite(lim)) else None
         self._set_dt(arm.control_dt)
@@ -106,18 +111,19 @@ class Repetitive(ControllerBase):
         self._dt, self.N, self.d, self.m = dt, N, d, m
         self._k_learn = math.ceil(self.p["learn_after"] / dt - 1e-9)  # first sample (from the reset) recorded
         self.q_taps = q_filter(m, self.p["q_gain"])
-        self._offsets = np.arange(-m, m + 1)
         # Ring buffers of absolute sample index k (slot k mod size), zero before the first period.
         self._size = N + m + 1
         self._U = np.zeros((self._size, self.arm.n))  # u_rc[k]
-        self._E = np.zeros((self._size, self.arm.n))  # tau_fb[k]
+        # w[j] = u_rc[j] + k_rc tau_fb[j + d], known at time j + d; stored twice (slots s and s + size) so that
+        # the 2m + 1 taps one period back are one contiguous slice
+        self._W = np.zeros((2 * self._size, self.arm.n))
         self._k = 0
         self._u = np.zeros(self.arm.n)
         self._fb = np.zeros(self.arm.n)
 
     def reset(self, t: float, state: JointState) -> None:
         self._U[:] = 0.0
-        self._E[:] = 0.0
+        self._W[:] = 0.0
         self._k = 0
         self._u = np.zeros(self.arm.n)
         self._fb = np.zeros(self.arm.n)
@@ -137,22 +143,45 @@ class Repetitive(ControllerBase):
             fb = M0 @ (self.ct_kp * e + self.ct_kv * e_dot)
         else:
             fb = self.kp * e + self.kd * e_dot
-        self._E[k % size] = fb if k >= self._k_learn else 0.0
-        # u_rc[j] and tau_fb[j + d], one period back, over the Q filter's taps.  A negative index (before
-        # k = 0) falls on a slot of index >= k + 1, not yet written since the reset: it reads 0, as it must.
-        j = k - N + self._offsets
-        u = self.q_taps @ (self._U[j % size] + self.k_rc * self._E[(j + d) % size])
+        # w[k - N - m .. k - N + m], one period back, over the Q filter's taps (all known: d + m <= N - 1).  An
+        # index before k = 0 that was never written falls on a slot not yet written since the reset: it reads 0.
+        start = (k - N - self.m) % size
+        u = self.q_taps @ self._W[start:start + 2 * self.m + 1]
         self._U[k % size] = u
+        j = k - d  # w[j] is complete now (u_rc[j] for j < 0 is 0)
+        w = self.k_rc * fb if k >= self._k_learn else np.zeros_like(fb)
+        if j >= 0:
+            w = w + self._U[j % size]
+        s = j % size
+        self._W[s] = w
+        self._W[s + size] = w
         tau = fb + u
         if self._ff and self._ct:  # computed torque: M0(q) qdd_m + h(q, qd) + F(qd_m)
             tau = tau + M0 @ ref.qdd_m + self._model.bias(state.q, state.qd) + self._model.friction.torque(ref.qd_m)
         elif self._ff:  # PD: the nominal inverse dynamics along the reference
-            tau = tau + self._model.inverse_dynamics(ref.q_m, ref.qd_m, ref.qdd_m)
+            tau = tau + self._reference_torque(ref)
         if self._limit is not None:
             tau = np.clip(tau, -self._limit, self._limit)
         self._k = k + 1
         self._u, self._fb = u, fb
         return tau
+
+    def _reference_torque(self, ref: Reference) -> np.ndarray:
+        """Eq. 4.2's M(q_m) qdd_m + h(q_m, qd_m) + F(qd_m), (2,) N m, in scalar arithmetic (the per-update cost)."""
+        a1, a2, a3, a4 = self._abcd
+        q2 = float(ref.q_m[1])
+        v1, v2 = ref.qd_m.tolist()
+        w1, w2 = ref.qdd_m.tolist()
+        c, sn = math.cos(q2), math.sin(q2)
+        m12 = a2 + a3 * c
+        out = [(a1 + 2.0 * a3 * c) * w1 + m12 * w2 - a3 * (2.0 * v1 * v2 + v2 * v2) * sn,
+               m12 * w1 + a4 * w2 + a3 * v1 * v1 * sn]
+        for i, v in ((0, v1), (1, v2)):
+            if v > 0.0:
+                out[i] += self._fr[0][i] * v + self._fr[1][i]
+            elif v < 0.0:
+                out[i] += self._fr[2][i] * v + self._fr[3][i]
+        return np.array(out)
 
     def telemetry(self) -> dict[str, Any]:
         return {"u_rc": self._u.copy(), "tau_fb": self._fb.copy()}

@@ -188,6 +188,20 @@ def test_computed_torque_base_by_hand():
         np.testing.assert_allclose(c.telemetry()["tau_fb"], fb, rtol=1e-10)
 
 
+def test_reference_feedforward_is_eq42_at_every_state():
+    arm = nominal_arm_info(0.001)
+    c = configured(kp=0.0, kd=0.0, k_rc=0.0)
+    rng = np.random.default_rng(9)
+    for k in range(100):
+        qm, qdm, qddm = rng.uniform(-3, 3, 2), rng.uniform(-6, 6, 2), rng.uniform(-50, 50, 2)
+        if k % 4 == 0:
+            qdm[k % 2] = 0.0  # at rest the law's friction is 0
+        st = JointState(rng.uniform(-3, 3, 2), rng.uniform(-6, 6, 2))
+        c.reset(0.0, st)
+        want = arm.nominal.inverse_dynamics(qm, qdm, qddm)
+        np.testing.assert_allclose(c.update(0.0, 0.001, st, Reference(qm, qdm, qddm)), want, rtol=1e-12, atol=1e-12)
+
+
 def test_period_must_be_whole_control_periods_and_the_lead_in_the_past():
     assert samples(1.0, 0.004, "period") == 250 and samples(1.0, 0.0002, "period") == 5000
     with pytest.raises(ConfigError, match=r"parameter 'period'.*whole number of control periods"):

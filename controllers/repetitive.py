@@ -48,16 +48,16 @@ class Repetitive(ControllerBase):
     description = "repetitive control (Hara et al. 1988): periodic memory with Q filter, on PD + nominal feedforward"
     params: ClassVar[dict[str, Param]] = {
         "kp": Param(1500.0, "base PD proportional gain, N m/rad (one or per joint)", kind="vector", low=0.0,
-                    tune=(50.0, 2e4)),
+                    high=1e7, tune=(50.0, 2e4)),
         "kd": Param(40.0, "base PD derivative gain, N m s/rad (one or per joint)", kind="vector", low=0.0,
-                    tune=(1.0, 60.0)),
+                    high=1e5, tune=(1.0, 60.0)),
         "base": Param("pd", "the stabilising base law: 'pd' (torque-space kp, kd) or 'computed_torque' "
                       "(M0(q) (ct_kp e + ct_kv e_dot), M0 eq. 4.2's M with eigenvalues floored)", kind="str",
                       choices=("pd", "computed_torque")),
         "ct_kp": Param(500.0, "computed-torque base: proportional gain, 1/s^2 (one or per joint)", kind="vector",
-                       low=0.0, tune=(50.0, 5000.0)),
+                       low=0.0, high=1e7, tune=(50.0, 5000.0)),
         "ct_kv": Param(45.0, "computed-torque base: derivative gain, 1/s (one or per joint)", kind="vector", low=0.0,
-                       tune=(5.0, 150.0)),
+                       high=1e5, tune=(5.0, 150.0)),
         "inertia_floor": Param(0.05, "computed-torque base: lower bound of M0's eigenvalues, kg m^2", low=1e-4,
                                high=10.0),
         "feedforward": Param("nominal", "base feedforward: 'nominal' (eq. 4.2 inverse dynamics with friction "

@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 from procs import processes_with
 
+from tt3000.runner.config.errors import InputError
 from tt3000.runner.config.scenario import load_scenario
 from tt3000.runner.results.timeseries import read_timeseries
 from tt3000.runner.sim.limits import ENV, Limits, Stopped, Watchdog, bounded
@@ -211,7 +212,7 @@ def test_limits_read_from_the_environment_and_bad_values_name_the_key():
     assert lim.update_cpu(0.01) == 10.0  # 1000 control periods when that is more than 1 s
     for bad, fragment in (("hang=3", "hang_s"), ("hang_s=-1", "positive"), ("hang_s=abc", "positive"),
                           ("hang_s", "KEY=SECONDS")):
-        with pytest.raises(ValueError, match=fragment):
+        with pytest.raises(InputError, match=fragment):
             Limits.from_env({ENV: bad})
 
 
@@ -402,3 +403,9 @@ def test_ended_by_in_metrics_follows_the_status_unless_a_limit_ended_the_run():
     assert compute_metrics(replace(ok, status="failed", ended_by=None), sc)["ended_by"] == "controller"
     assert compute_metrics(replace(ok, status="failed", ended_by="limit"), sc)["ended_by"] == "limit"
     assert compute_metrics(SimResult.empty("failed", "x", "limit"), sc)["ended_by"] == "limit"
+
+
+def test_a_malformed_limits_variable_is_bad_input(tmp_path):
+    r = tt3000("run", "--controller", "pd", *RUN, "--out", str(tmp_path / "r"), cwd=tmp_path, limits="hang_s=soon")
+    assert r.returncode == 2 and "$TT3000_LIMITS: hang_s = 'soon' must be a positive number" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr and not (tmp_path / "r").exists()

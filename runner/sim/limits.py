@@ -14,6 +14,8 @@ import time
 from dataclasses import dataclass, fields, replace
 from typing import Any
 
+from tt3000.runner.config.errors import InputError
+
 #: metrics.json's ``ended_by`` of a run that a limit of the runner ended (docs/limits.md lists the others).
 ENDED_BY_LIMIT = "limit"
 
@@ -45,7 +47,7 @@ class Limits:
     def from_env(cls, environ: Any = None) -> Limits:
         """The defaults, with the overrides of $TT3000_LIMITS (``key=seconds`` pairs, comma-separated).
 
-        A malformed value raises ValueError naming the variable, the key and the accepted keys.
+        A malformed value raises InputError (exit 2) naming the variable, the key and the accepted keys.
         """
         text = (os.environ if environ is None else environ).get(ENV, "").strip()
         if not text:
@@ -56,13 +58,13 @@ class Limits:
             key, sep, value = part.partition("=")
             key = key.strip()
             if not sep or key not in names:
-                raise ValueError(f"${ENV}: {part!r} is not KEY=SECONDS with KEY one of {', '.join(names)}")
+                raise InputError(f"${ENV}: {part!r} is not KEY=SECONDS with KEY one of {', '.join(names)}")
             try:
                 v = float(value)
             except ValueError:
                 v = float("nan")
             if not v > 0 or v == float("inf"):
-                raise ValueError(f"${ENV}: {key} = {value.strip()!r} must be a positive number of seconds")
+                raise InputError(f"${ENV}: {key} = {value.strip()!r} must be a positive number of seconds")
             values[key] = v
         return replace(cls(), **values)
 

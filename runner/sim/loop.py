@@ -459,6 +459,8 @@ def simulate(
             finally:
                 call[0] = 0.0
                 state[UPDATE_STARTED] = 0.0
+            if dog.tripped:  # the plug-in caught the watchdog's exception and returned all the same
+                raise Stopped(dog.tripped)
     except Stopped as exc:
         return s.result("failed", exc.message, time.perf_counter() - wall0, ended_by=ENDED_BY_LIMIT)
     except BaseException as exc:  # noqa: BLE001 - a faulty plug-in ends its own run, nothing else
@@ -533,6 +535,8 @@ def simulate(
             s.advance(s.n_steps)
     except Stop as stop:
         status, message, ended_by = stop.status, stop.message, stop.ended_by
+    except Stopped as exc:  # a tick that landed in the loop's own code just as a call over its limit returned
+        status, message, ended_by = "failed", exc.message, ENDED_BY_LIMIT
     except KeyboardInterrupt as exc:
         exc.result = s.result("failed", "interrupted (Ctrl-C)", time.perf_counter() - wall0,  # type: ignore[attr-defined]
                               ended_by="interrupt")

@@ -121,6 +121,12 @@ HOSTILE = textwrap.dedent("""
             super().__init__(**kw)
             time.sleep(3600)
 
+    class ConstructorExits(Base):
+        name = "constructor_exits"
+        def __init__(self, **kw):
+            super().__init__(**kw)
+            os._exit(3)
+
     class ConfigureLoops(Base):
         name = "configure_loops"
         def configure(self, arm):
@@ -323,6 +329,12 @@ def test_a_constructor_configure_or_reset_that_never_returns_fails_the_run(plugi
     metrics, out = run_failed(plugin, tmp_path, cls, limits=limits)
     assert metrics["ended_by"] == "limit" and fragment in metrics["message"], metrics["message"]
     assert metrics["rows"] == 0 and not (out / ".partial").exists()
+
+
+def test_a_constructor_that_exits_fails_the_run_not_the_command(plugin, tmp_path):
+    """It used to run in the command's own process: os._exit there ended `tt3000 run` itself, writing nothing."""
+    metrics, out = run_failed(plugin, tmp_path, "ConstructorExits")
+    assert metrics["ended_by"] == "controller" and "exited with code 3" in metrics["message"]
 
 
 def test_a_module_that_sleeps_at_import_fails_the_run(tmp_path):

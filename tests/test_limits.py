@@ -349,6 +349,10 @@ def test_a_module_that_sleeps_at_import_fails_the_run(tmp_path):
     r = tt3000("sweep", "--controller", f"{path}:C", "--scenario", "suite-nominal", "--set", "duration=0.1",
                "--quiet", "--out", str(tmp_path / "sweep"), cwd=tmp_path, limits="hang_s=2")
     assert r.returncode == 2 and "did not return within 2 s" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    # and so does tune, which reads the controller's tunable parameters in its own process
+    r = tt3000("tune", "--controller", f"{path}:C", "--budget", "2", "--out", str(tmp_path / "tune"), cwd=tmp_path,
+               limits="hang_s=2")
+    assert r.returncode == 2 and "did not return within 2 s" in r.stderr and "Traceback" not in r.stderr, r.stderr
 
 
 # -- every process a run started ends with it ------------------------------------------------------------

@@ -27,6 +27,7 @@ from tt3000.runner.config.scenario import SUITE_VERSION
 from tt3000.runner.config.suite import expand, names
 from tt3000.runner.execute.executor import Backend
 from tt3000.runner.results.metrics import JOINT_METRICS
+from tt3000.runner.sim.limits import Stopped, bounded
 from tt3000.runner.studies.sweep import SweepEntry, SweepSpec, plan, slug
 
 METHODS = ("es", "random")
@@ -84,7 +85,10 @@ class Dim:
 
 def search_space(controller: str, only: list[str] | None = None, per_joint: bool = False, n_joints: int = 2) -> tuple[list[Dim], dict[str, Any]]:
     """The dimensions a controller declares for tuning, and its declared defaults."""
-    cls, _origin = resolve(controller)
+    try:  # the plug-in's module is imported in this process: under the load allowance (docs/limits.md)
+        cls, _origin = bounded(f"controller {controller!r}: its import", resolve, controller)
+    except Stopped as exc:
+        raise InputError(f"{exc.message}; nothing was tuned") from None
     declared = cls.declared_params() if hasattr(cls, "declared_params") else dict(getattr(cls, "params", {}) or {})
     tunable = {k: p for k, p in declared.items() if getattr(p, "tune", None) is not None}
     if not tunable:

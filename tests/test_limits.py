@@ -425,3 +425,20 @@ def test_a_malformed_limits_variable_is_bad_input(tmp_path):
     r = tt3000("run", "--controller", "pd", *RUN, "--out", str(tmp_path / "r"), cwd=tmp_path, limits="hang_s=soon")
     assert r.returncode == 2 and "$TT3000_LIMITS: hang_s = 'soon' must be a positive number" in r.stderr, r.stderr
     assert "Traceback" not in r.stderr and not (tmp_path / "r").exists()
+
+
+def test_list_shows_a_plugin_whose_module_sleeps_at_import_as_broken(tmp_path):
+    """`tt3000 list` imports every registered plug-in in its own process: bounded, the rest still listed."""
+    (tmp_path / "sleepy_plugin.py").write_text(IMPORT_SLEEPS)
+    d = tmp_path / "sleepy_plugin-0.1.dist-info"
+    d.mkdir()
+    (d / "METADATA").write_text("Metadata-Version: 2.1\nName: sleepy-plugin\nVersion: 0.1\n")
+    (d / "entry_points.txt").write_text("[tt3000.controllers]\nsleepy = sleepy_plugin:C\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), *filter(None, [os.environ.get("PYTHONPATH")])]),
+           ENV: "hang_s=2", "RERUN_ANALYTICS": "0"}
+    r = subprocess.run([sys.executable, "-m", "tt3000", "list", "controllers"], capture_output=True, text=True,
+                       cwd=tmp_path, env=env, timeout=600)
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+    lines = {ln.split()[0]: ln for ln in r.stdout.splitlines()[1:] if ln.strip()}
+    assert "pd" in lines and "sleepy" in lines, r.stdout
+    assert "BROKEN: controller 'sleepy' (sleepy_plugin:C): its import did not return within 2 s" in lines["sleepy"]

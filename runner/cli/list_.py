@@ -24,6 +24,18 @@ def register(sub: Any) -> None:
     ls.set_defaults(func=cmd_list)
 
 
+def _bounded_import(what: str, load: Any) -> Any:
+    """A plug-in's import in this process, under the load allowance and the hang limit (docs/limits.md):
+    one that loops or sleeps is listed as broken, naming the limit, and the others are listed."""
+    from tt3000.runner.config.errors import RegistryError
+    from tt3000.runner.sim.limits import Stopped, bounded
+
+    try:
+        return bounded(what, load)
+    except Stopped as exc:
+        raise RegistryError(exc.message) from None
+
+
 def cmd_list(args: argparse.Namespace) -> int:
     from tt3000.runner.config import registry
 
@@ -39,7 +51,7 @@ def cmd_list(args: argparse.Namespace) -> int:
         return 0
     from tt3000.runner.config.scenario import builtin_names, load_scenario
 
-    entries = registry.discover() if "controllers" in what else {}
+    entries = registry.discover(load=_bounded_import) if "controllers" in what else {}
     width = max((len(n) for n in entries), default=4)
     for part in what:
         if part == "controllers":

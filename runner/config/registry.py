@@ -169,7 +169,7 @@ def origins(name: str) -> list[str]:
     return [_ep_origin(ep) for ep in _grouped().get(name, [])]
 
 
-def _entry(name: str, eps: list[EntryPoint]) -> ControllerEntry:
+def _entry(name: str, eps: list[EntryPoint], load: Any = None) -> ControllerEntry:
     where = [_ep_origin(ep) for ep in eps]
     if len(eps) > 1:
         both = " and ".join(f"{o} ({ep.value})" for o, ep in zip(where, eps))
@@ -183,7 +183,8 @@ def _entry(name: str, eps: list[EntryPoint]) -> ControllerEntry:
     ep = eps[0]
     entry = ControllerEntry(name, where[0], ep.value)
     try:
-        entry.cls = _check_class(ep.load(), f"entry point '{name}' ({ep.value})")
+        cls = load(f"controller '{name}' ({ep.value}): its import", ep.load) if load is not None else ep.load()
+        entry.cls = _check_class(cls, f"entry point '{name}' ({ep.value})")
     except RegistryError as exc:
         entry.error, entry.status = str(exc), "broken"
     except (Exception, SystemExit) as exc:  # noqa: BLE001 - a broken plug-in must not break discovery
@@ -192,14 +193,15 @@ def _entry(name: str, eps: list[EntryPoint]) -> ControllerEntry:
     return entry
 
 
-def discover() -> dict[str, ControllerEntry]:
+def discover(load: Any = None) -> dict[str, ControllerEntry]:
     """Every controller registered in the entry-point group, loaded (or marked broken / conflicting), by name.
 
     A distribution whose entry_points.txt cannot be parsed is listed as a broken entry named
-    ``<distribution>``.
+    ``<distribution>``.  ``load(what, fn)``: calls ``fn`` (an entry point's import) for the caller, e.g.
+    under a time limit; a RegistryError it raises marks that entry broken.
     """
     grouped, unreadable = _scan()
-    out = {name: _entry(name, eps) for name, eps in sorted(grouped.items())}
+    out = {name: _entry(name, eps, load) for name, eps in sorted(grouped.items())}
     for pseudo, error in sorted(unreadable.items()):
         out[pseudo] = ControllerEntry(pseudo, pseudo[1:-1], "", error=error, status="broken")
     return out

@@ -57,7 +57,6 @@ SLOW = {
                      "test_the_supervisor_bounds_are_the_designer_models_extremes_over_its_grid",
                      "test_torque_limit_clips_both_signs", "test_uncapped_supervisor_overshoots_in_one_period_and_diverges"},
     "test_layers.py": {"test_no_third_party_simulator_in_controllers"},
-    "test_limits.py": {"*"},
     "test_loop.py": {"test_halving_sim_dt_changes_paper_metrics_by_less_than_one_percent"},
     "test_packaging.py": {"test_a_process_started_in_the_checkout_finds_the_subpackages"},
     "test_plugins.py": {"test_broken_and_conflicting_plugins_break_nothing_else",

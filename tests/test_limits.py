@@ -243,6 +243,7 @@ def test_the_watchdog_counts_cpu_time_not_waiting():
     assert dog.tripped.startswith("cpu ")
 
 
+@pytest.mark.slow  # runs tt3000 commands
 def test_an_update_that_waits_longer_than_the_old_wall_clock_limit_still_runs(plugin, tmp_path):
     """Under load an update can take seconds of wall-clock time; the run must not fail for it."""
     out = tmp_path / "run"
@@ -252,6 +253,7 @@ def test_an_update_that_waits_longer_than_the_old_wall_clock_limit_still_runs(pl
     assert metrics["status"] == "ok" and metrics["ended_by"] is None
 
 
+@pytest.mark.slow  # runs tt3000 commands
 def test_the_first_update_gets_the_load_allowance(plugin, tmp_path):
     out = tmp_path / "run"
     r = tt3000("run", "--controller", f"{plugin}:HeavyFirstUpdate", *RUN, "--out", str(out), cwd=tmp_path)
@@ -289,6 +291,7 @@ def test_bounded_stops_a_sleeping_or_looping_call_in_this_process():
 # -- hostile plug-ins through the command line ---------------------------------------------------------
 
 
+@pytest.mark.slow  # runs tt3000 commands
 def test_an_update_that_computes_forever_and_swallows_the_stop_is_ended_by_its_cpu_time(plugin, tmp_path):
     metrics, out = run_failed(plugin, tmp_path, "BusyForever")
     assert metrics["ended_by"] == "limit" and "CPU time" in metrics["message"]
@@ -296,29 +299,34 @@ def test_an_update_that_computes_forever_and_swallows_the_stop_is_ended_by_its_c
     rows_up_to(out, 0.049)
 
 
+@pytest.mark.slow  # runs tt3000 commands
 def test_an_update_that_sleeps_forever_meets_the_hang_limit(plugin, tmp_path):
     metrics, out = run_failed(plugin, tmp_path, "SleepsForever", limits="hang_s=2")
     assert metrics["ended_by"] == "limit" and "the hang limit of 2 s" in metrics["message"]
     rows_up_to(out, 0.049)
 
 
+@pytest.mark.slow  # runs tt3000 commands
 def test_an_update_whose_array_conversion_hangs_is_stopped(plugin, tmp_path):
     metrics, out = run_failed(plugin, tmp_path, "ArrayHangs")
     assert metrics["ended_by"] == "limit" and "CPU time in one update at t = 0.0500 s" in metrics["message"]
     rows_up_to(out, 0.049)
 
 
+@pytest.mark.slow  # runs tt3000 commands
 def test_telemetry_whose_array_conversion_hangs_later_is_stopped(plugin, tmp_path):
     metrics, out = run_failed(plugin, tmp_path, "TelemetryArrayHangsLater", limits="hang_s=2")
     assert metrics["ended_by"] == "limit" and "t = 0.0500 s" in metrics["message"]
     rows_up_to(out, 0.049)
 
 
+@pytest.mark.slow  # runs tt3000 commands
 def test_twenty_thousand_telemetry_keys_fail_at_once_naming_the_limit(plugin, tmp_path):
     metrics, _ = run_failed(plugin, tmp_path, "ManyKeys")
     assert metrics["ended_by"] == "controller" and "20000 keys, at most 1000" in metrics["message"]
 
 
+@pytest.mark.slow  # runs tt3000 commands
 @pytest.mark.parametrize("cls, limits, fragment", [
     ("ConstructorSleeps", "hang_s=2", "its import, constructor and configure did not return within 2 s"),
     ("ConfigureLoops", "load_cpu_s=1", "its import, constructor and configure used over 1 s of CPU time"),
@@ -331,12 +339,14 @@ def test_a_constructor_configure_or_reset_that_never_returns_fails_the_run(plugi
     assert metrics["rows"] == 0 and not (out / ".partial").exists()
 
 
+@pytest.mark.slow  # runs tt3000 commands
 def test_a_constructor_that_exits_fails_the_run_not_the_command(plugin, tmp_path):
     """It used to run in the command's own process: os._exit there ended `tt3000 run` itself, writing nothing."""
     metrics, out = run_failed(plugin, tmp_path, "ConstructorExits")
     assert metrics["ended_by"] == "controller" and "exited with code 3" in metrics["message"]
 
 
+@pytest.mark.slow  # runs tt3000 commands
 def test_a_module_that_sleeps_at_import_fails_the_run(tmp_path):
     path = tmp_path / "sleepy_import.py"
     path.write_text(IMPORT_SLEEPS)
@@ -368,6 +378,7 @@ def _left_running(marker: str, timeout: float = 60.0) -> list[tuple[int, str]]:
         time.sleep(0.2)
 
 
+@pytest.mark.slow  # runs tt3000 commands
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="process checks read /proc (Linux)")
 @pytest.mark.parametrize("cls, limits, status", [("Spawns", "", 0), ("SpawnsThenHangs", "hang_s=2", 1)])
 def test_children_forked_popened_and_daemonised_end_with_the_run(plugin, tmp_path, cls, limits, status):
@@ -388,6 +399,7 @@ def test_children_forked_popened_and_daemonised_end_with_the_run(plugin, tmp_pat
                 pass
 
 
+@pytest.mark.slow  # runs tt3000 commands
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="process checks read /proc (Linux)")
 def test_a_sweep_leaves_no_process_of_its_runs_behind(plugin, tmp_path):
     marker = f"tt3000-limits-sweep-{os.getpid()}-{time.monotonic_ns()}"
@@ -421,12 +433,14 @@ def test_ended_by_in_metrics_follows_the_status_unless_a_limit_ended_the_run():
     assert compute_metrics(SimResult.empty("failed", "x", "limit"), sc)["ended_by"] == "limit"
 
 
+@pytest.mark.slow  # runs tt3000 commands
 def test_a_malformed_limits_variable_is_bad_input(tmp_path):
     r = tt3000("run", "--controller", "pd", *RUN, "--out", str(tmp_path / "r"), cwd=tmp_path, limits="hang_s=soon")
     assert r.returncode == 2 and "$TT3000_LIMITS: hang_s = 'soon' must be a positive number" in r.stderr, r.stderr
     assert "Traceback" not in r.stderr and not (tmp_path / "r").exists()
 
 
+@pytest.mark.slow  # runs tt3000 commands
 def test_list_shows_a_plugin_whose_module_sleeps_at_import_as_broken(tmp_path):
     """`tt3000 list` imports every registered plug-in in its own process: bounded, the rest still listed."""
     (tmp_path / "sleepy_plugin.py").write_text(IMPORT_SLEEPS)

@@ -65,6 +65,7 @@ _ENVS: dict[str, gymnasium.Env] = {}
 def _env(name: str) -> gymnasium.Env:
     if name not in _ENVS:
         _ENVS[name] = gymnasium.make("tt3000/ArmTracking-v0", scenario=name, overrides={"duration": DURATION},
+                                     action="torque", observation_dtype="float64",
                                      disable_env_checker=True)
     return _ENVS[name]
 

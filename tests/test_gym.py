@@ -32,6 +32,8 @@ from tt3000.runner.testing import check_controller  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 KP, KD = 1500.0, 20.0  # the pd controller's default gains (controllers/pd.py)
+#: The exact mode: N m actions and float64 observations, one control period per step.
+EXACT = {"action": "torque", "observation_dtype": "float64"}
 #: A short run with everything between the arm and the policy switched on: noise, delay,
 #: saturation, payload switches (one on a control period, one between two).
 HARD = {"duration": 0.6, "noise.q_std": [1e-4, 2e-4], "noise.qd_std": [0.01, 0.02], "limits.control_delay": 2,
@@ -74,34 +76,60 @@ def same_metrics(a, b):
 # -- registration ---------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("order", ["tt3000 first", "gymnasium first"])
-def test_registered_on_import_in_either_order_without_importing_the_simulator(order):
-    first, second = ("tt3000", "gymnasium") if order == "tt3000 first" else ("gymnasium", "tt3000")
-    code = (f"import sys; import {first}\n"
-            "light = sorted(m for m in ('gymnasium', 'numpy', 'mujoco') if m in sys.modules)\n"
-            f"import {second}, gymnasium\n"
-            f"print(light, {ENV_ID!r} in gymnasium.registry, gymnasium.spec({ENV_ID!r}).entry_point,\n"
-            "      sorted(m for m in ('mujoco', 'rerun', 'matplotlib', 'scipy.optimize', "
-            "'tt3000.runner.envs.arm_tracking') if m in sys.modules))\n"
-            f"env = gymnasium.make({ENV_ID!r}, scenario='paper', overrides={{'duration': 0.01}})\n"
-            "print(type(env.unwrapped).__name__, env.unwrapped.n_control)\n")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd="/")
+def _fresh(code, **kw):
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd="/", **kw)
     assert r.returncode == 0, r.stderr
-    first_line, second_line = r.stdout.strip().splitlines()
-    light = "[]" if order == "tt3000 first" else "['gymnasium', 'numpy']"
-    assert first_line == f"{light} True tt3000.runner.envs.arm_tracking:ArmTrackingEnv []"
-    assert second_line == "ArmTrackingEnv 10"
+    return r.stdout.strip().splitlines()
 
 
-def test_check_env_passes():
+def test_the_module_form_id_resolves_in_a_fresh_process_with_nothing_imported():
+    """Gymnasium's own resolution ("module:Env-v0"): what a vector env's child process does."""
+    out = _fresh("import gymnasium, sys\n"
+                 "env = gymnasium.make('tt3000:tt3000/ArmTracking-v0', scenario='paper', overrides={'duration': 0.01})\n"
+                 "print(type(env.unwrapped).__name__, env.unwrapped.n_control, env.spec.max_episode_steps,\n"
+                 "      type(env).__name__, 'tt3000/ArmTracking-v0' in gymnasium.registry)\n")
+    assert out == ["ArmTrackingEnv 10 10000 TimeLimit True"]
+
+
+@pytest.mark.parametrize("how", ["gymnasium, then tt3000", "tt3000.runner.envs", "tt3000, then gymnasium"])
+def test_registration_without_an_import_hook(how):
+    """`import tt3000` registers only when gymnasium is there already; it never imports gymnasium or MuJoCo."""
+    first = {"gymnasium, then tt3000": "import gymnasium; import tt3000", "tt3000.runner.envs": "import tt3000.runner.envs",
+             "tt3000, then gymnasium": "import tt3000"}[how]
+    light = _fresh("import sys, tt3000; print(sorted(m for m in ('gymnasium', 'numpy', 'mujoco') if m in sys.modules))")
+    assert light == ["[]"]
+    out = _fresh(f"import sys\n{first}\nimport gymnasium\n"
+                 f"print({ENV_ID!r} in gymnasium.registry, [f for f in sys.meta_path if 'tt3000' in type(f).__module__],\n"
+                 "      sorted(m for m in ('mujoco', 'tt3000.runner.envs.arm_tracking') if m in sys.modules))\n")
+    registered = how != "tt3000, then gymnasium"
+    assert out == [f"{registered} [] []"]
+    spec = gymnasium.spec(ENV_ID)
+    assert spec.entry_point == "tt3000.runner.envs.arm_tracking:ArmTrackingEnv" and spec.max_episode_steps == 10_000
+
+
+def test_check_env_passes_without_warnings_on_the_default_spaces():
     from gymnasium.utils.env_checker import check_env
 
     for scenario, over in (("paper", {"duration": 0.05}), ("suite-saturation-50nm", {"duration": 0.05}),
                            ("paper", {**HARD, "duration": 0.05})):
         env = gymnasium.make(ENV_ID, scenario=scenario, overrides=over)
-        with warnings.catch_warnings():  # the one expected: actions are N m, not normalised to [-1, 1]
-            warnings.filterwarnings("ignore", message=".*symmetric and normalized space")
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
             check_env(env.unwrapped, skip_render_check=True)
+        exact = gymnasium.make(ENV_ID, **EXACT, scenario=scenario, overrides=over)
+        with warnings.catch_warnings(record=True) as caught:  # N m actions: the one warning Gymnasium gives
+            warnings.simplefilter("always")
+            check_env(exact.unwrapped, skip_render_check=True)
+        assert any("symmetric and normalized" in str(w.message) for w in caught)
+
+
+def test_check_env_of_stable_baselines3_passes_without_warnings():
+    env_checker = pytest.importorskip("stable_baselines3.common.env_checker",
+                                      reason="stable-baselines3 not installed (rl extra)")
+    env = gymnasium.make(ENV_ID, scenario="paper", overrides={"duration": 0.05})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        env_checker.check_env(env.unwrapped, warn=True)
 
 
 # -- the plant and loop of `tt3000 run` --------------------------------------------------------------
@@ -118,7 +146,7 @@ def cli_pd_paper(tmp_path_factory):
 
 def test_a_pd_policy_reproduces_tt3000_run_pd_on_paper_bit_for_bit(cli_pd_paper):
     metrics, ts = cli_pd_paper
-    env = gymnasium.make(ENV_ID, scenario="paper")
+    env = gymnasium.make(ENV_ID, **EXACT, scenario="paper")
     observations, infos, rewards, terminated, truncated, last = episode(env, pd_policy)
     q, qd = true_rows(infos)
     assert len(observations) == env.unwrapped.n_control == len(ts["t"]) == 10_000
@@ -140,7 +168,7 @@ def test_a_pd_policy_reproduces_tt3000_run_pd_on_paper_bit_for_bit(cli_pd_paper)
 def test_a_builtin_controller_as_a_policy_is_its_own_run(controller):
     """Noise, delay, saturation and payload switches on: the run's rows and metrics, bit for bit."""
     run = tt3000.run(controller, "paper", overrides=HARD)
-    env = gymnasium.make(ENV_ID, scenario="paper", overrides=HARD, controller_name=controller)
+    env = gymnasium.make(ENV_ID, **EXACT, scenario="paper", overrides=HARD, controller_name=controller)
     policy = ControllerPolicy(controller, env)
     observations, infos, _, terminated, truncated, last = episode(env, policy)
     res = env.unwrapped.result()
@@ -163,7 +191,7 @@ def test_observation_k_is_row_k_measured_with_the_scenarios_noise():
     """Noise redrawn by hand: q, qd of the observation are the row's true state plus the sensor's draws."""
     seed = 4242
     over = {**HARD, "limits.control_delay": 0}
-    env = gymnasium.make(ENV_ID, scenario="paper", overrides=over)
+    env = gymnasium.make(ENV_ID, **EXACT, scenario="paper", overrides=over)
     observations, infos, *_ = episode(env, pd_policy, seed=seed)
     q, qd = true_rows(infos)
     rng = np.random.default_rng(seed)
@@ -178,36 +206,64 @@ def test_observation_k_is_row_k_measured_with_the_scenarios_noise():
     # and the run with --set seed=4242 met the same noise: the same true trajectory
     run = tt3000.run(policy_controller(pd_policy, "pd_policy"), "paper", overrides={**over, "seed": seed})
     np.testing.assert_array_equal(q, columns(run.timeseries, "q"))
-    quiet = gymnasium.make(ENV_ID, scenario="paper", overrides={"duration": 0.2})
+    quiet = gymnasium.make(ENV_ID, **EXACT, scenario="paper", overrides={"duration": 0.2})
     o, i, *_ = episode(quiet, pd_policy)
     np.testing.assert_array_equal(o[:, 0:2], true_rows(i)[0])  # no noise: measured = true
 
 
-def test_seeds_follow_the_scenario_seed_and_repeat_bit_for_bit():
+def test_seeds_follow_gymnasium_one_stream_per_environment_and_repeat_bit_for_bit():
     over = {**HARD, "duration": 0.1}
-    env = ArmTrackingEnv("paper", over)
+    env = ArmTrackingEnv("paper", over, **EXACT)
     runs = {}
-    for s in (3, 4):
+    for s in (3, 11):
         res = tt3000.run(policy_controller(pd_policy, "pd_policy"), "paper", overrides={**over, "seed": s})
         runs[s] = columns(res.timeseries, "q")
-    first = episode(env, pd_policy)  # no seed: the scenario's (HARD: 11)
+    first = episode(env, pd_policy)  # no seed ever: the scenario's (HARD: 11), and np_random seeded with it
     assert first[1][0]["seed"] == 11
-    seeded = episode(env, pd_policy, seed=3)
-    following = episode(env, pd_policy)  # the previous seed + 1
-    assert following[1][0]["seed"] == 4
+    np.testing.assert_array_equal(true_rows(first[1])[0], runs[11])
+    later = episode(env, pd_policy)  # drawn from np_random
+    assert later[1][0]["seed"] == int(np.random.default_rng(11).integers(0, 2**63 - 1, endpoint=True))
+    seeded = episode(env, pd_policy, seed=3)  # an explicit seed: the scenario seed (--set seed=3)
+    assert seeded[1][0]["seed"] == 3
     np.testing.assert_array_equal(true_rows(seeded[1])[0], runs[3])
-    np.testing.assert_array_equal(true_rows(following[1])[0], runs[4])
+    following = episode(env, pd_policy)
+    assert following[1][0]["seed"] == int(np.random.default_rng(3).integers(0, 2**63 - 1, endpoint=True)) != 4
     again = episode(env, pd_policy, seed=3)
     np.testing.assert_array_equal(again[0], seeded[0])
     assert again[2].tolist() == seeded[2].tolist()
-    assert not np.array_equal(true_rows(first[1])[0], runs[3])
+    assert episode(env, pd_policy)[1][0]["seed"] == following[1][0]["seed"]
+
+
+def _noise(observations, infos):
+    return observations[:, 0:4] - np.hstack(true_rows(infos))
+
+
+def test_a_vector_env_never_shares_noise_between_its_environments():
+    """Seeded 0, env A's second episode used to be env B's first (seed + 1); now every episode is its own."""
+    from gymnasium.vector import SyncVectorEnv
+
+    over = {"duration": 0.02, "noise.q_std": [1e-3, 1e-3], "noise.qd_std": [0.01, 0.01]}
+    vec = SyncVectorEnv([lambda: gymnasium.make(ENV_ID, **EXACT, scenario="paper", overrides=over)] * 2)
+    vec.reset(seed=0)
+    seeds = {}
+    for i, env in enumerate(vec.envs):
+        for k in range(3):
+            got = episode(env, pd_policy, seed=i if k == 0 else None)  # what reset(seed=0) gives env i, then on
+            seeds[(i, k)] = got[1][0]["seed"]
+            seeds[(i, k, "noise")] = _noise(got[0], got[1])
+    assert seeds[(0, 0)] == 0 and seeds[(1, 0)] == 1 and seeds[(0, 1)] != 1
+    draws = [seeds[(i, k, "noise")] for i in range(2) for k in range(3)]
+    for a in range(len(draws)):
+        for b in range(a + 1, len(draws)):
+            assert not np.any(draws[a] == draws[b]), (a, b)
+    vec.close()
 
 
 def test_reward_is_the_lqr_stage_cost_on_the_runs_time_series():
     W = np.array([[2.0, 0.5], [0.5, 1.0]])
     c = 3e-7
     over = {**HARD, "duration": 0.3}
-    env = gymnasium.make(ENV_ID, scenario="paper", overrides=over, error_weight=W.tolist(), torque_weight=c)
+    env = gymnasium.make(ENV_ID, **EXACT, scenario="paper", overrides=over, error_weight=W.tolist(), torque_weight=c)
     _, _, rewards, *_ = episode(env, pd_policy)
     ts = tt3000.run(policy_controller(pd_policy, "pd_policy"), "paper", overrides=over).timeseries
     e = columns(ts, "qref") - columns(ts, "q")
@@ -226,7 +282,7 @@ def test_divergence_terminates_where_the_runner_stops():
     over = {"duration": 1.0}
     run = tt3000.run(policy_controller(bang_bang, "bang_bang"), "paper", overrides=over)
     assert run.status == "diverged"
-    env = gymnasium.make(ENV_ID, scenario="paper", overrides=over, error_weight=1.0)
+    env = gymnasium.make(ENV_ID, **EXACT, scenario="paper", overrides=over, error_weight=1.0)
     observations, infos, rewards, terminated, truncated, last = episode(env, bang_bang)
     rows = len(run.timeseries["t"])
     assert terminated and not truncated and len(observations) == len(rewards) == rows < 1000
@@ -243,7 +299,7 @@ def test_divergence_terminates_where_the_runner_stops():
 
 
 def test_spaces_and_their_bounds():
-    env = ArmTrackingEnv("suite-saturation-50nm", {"noise.q_std": 1e-3})
+    env = ArmTrackingEnv("suite-saturation-50nm", {"noise.q_std": 1e-3}, **EXACT)
     lo = np.radians([-150.0, -145.0])
     a, w = np.radians([30.0, 45.0]), 2 * math.pi
     low, high = env.observation_space.low, env.observation_space.high
@@ -254,9 +310,9 @@ def test_spaces_and_their_bounds():
     np.testing.assert_allclose(high[6:8], a * w)
     np.testing.assert_allclose(high[8:10], a * w * w)
     assert env.action_space.high.tolist() == [50.0, 50.0] and env.action_space.dtype == np.float64
-    assert ArmTrackingEnv("paper").action_space.high.tolist() == [2000.0, 2000.0]
-    assert ArmTrackingEnv("paper", torque_bound=800.0).action_space.high.tolist() == [800.0, 800.0]
-    hold = ArmTrackingEnv("paper", {"reference.kind": "hold"})
+    assert ArmTrackingEnv("paper", **EXACT).action_space.high.tolist() == [2000.0, 2000.0]
+    assert ArmTrackingEnv("paper", **EXACT, torque_bound=800.0).action_space.high.tolist() == [800.0, 800.0]
+    hold = ArmTrackingEnv("paper", {"reference.kind": "hold"}, **EXACT)
     np.testing.assert_array_equal(hold.observation_space.low[4:], [0.5, 1.0, 0, 0, 0, 0])
     np.testing.assert_array_equal(hold.observation_space.high[4:], [0.5, 1.0, 0, 0, 0, 0])
     assert len(OBSERVATION_LABELS) == 10 and OBSERVATION_LABELS[0] == "q_t1" and OBSERVATION_LABELS[-1] == "qdd_m_t2"
@@ -265,7 +321,7 @@ def test_spaces_and_their_bounds():
 @pytest.mark.parametrize("scenario, torque", [("paper", 2000.0), ("suite-saturation-50nm", 60.0)])
 def test_pressed_into_a_hard_stop_at_the_bound_the_observation_stays_in_the_space(scenario, torque):
     """The q bound covers how far the soft stops give under the action bound (STOP_COMPLIANCE)."""
-    env = ArmTrackingEnv(scenario, {"duration": 0.8, "max_velocity": 1000.0, "disturbance.amplitude": 0.0})
+    env = ArmTrackingEnv(scenario, {"duration": 0.8, "max_velocity": 1000.0, "disturbance.amplitude": 0.0}, **EXACT)
     for sign in (1.0, -1.0):
         observations, infos, *_ = episode(env, lambda obs, s=sign: np.array([s * torque, s * torque]))
         past = np.max(np.abs(true_rows(infos)[0]) - np.radians([150.0, 145.0]))
@@ -275,14 +331,14 @@ def test_pressed_into_a_hard_stop_at_the_bound_the_observation_stays_in_the_spac
 
 def test_bad_input_names_the_field():
     with pytest.raises(InputError, match="key 'duratoin'"):
-        gymnasium.make(ENV_ID, scenario="paper", overrides={"duratoin": 1.0})
+        gymnasium.make(ENV_ID, **EXACT, scenario="paper", overrides={"duratoin": 1.0})
     with pytest.raises(InputError, match="error_weight"):
-        ArmTrackingEnv("paper", error_weight=[[1.0, 2.0], [0.0, 1.0]])
+        ArmTrackingEnv("paper", **EXACT, error_weight=[[1.0, 2.0], [0.0, 1.0]])
     with pytest.raises(InputError, match="torque_weight"):
-        ArmTrackingEnv("paper", torque_weight=-1.0)
+        ArmTrackingEnv("paper", **EXACT, torque_weight=-1.0)
     with pytest.raises(InputError, match="render_mode"):
-        ArmTrackingEnv("paper", render_mode="human")
-    env = ArmTrackingEnv("paper", {"duration": 0.01})
+        ArmTrackingEnv("paper", **EXACT, render_mode="human")
+    env = ArmTrackingEnv("paper", {"duration": 0.01}, **EXACT)
     with pytest.raises(gymnasium.error.ResetNeeded):
         env.step(np.zeros(2))
     with pytest.raises(InputError, match="seed"):
@@ -301,7 +357,7 @@ def test_two_environments_in_a_sync_vector_env_are_each_their_own_run():
     from gymnasium.vector import SyncVectorEnv
 
     cases = [("paper", {"duration": 0.3}), ("suite-payload-2kg", {"duration": 0.3, "payload.schedule": [[0, 0], [0.1, 2.0]]})]
-    vec = SyncVectorEnv([lambda s=s, o=o: gymnasium.make(ENV_ID, scenario=s, overrides=o) for s, o in cases])
+    vec = SyncVectorEnv([lambda s=s, o=o: gymnasium.make(ENV_ID, **EXACT, scenario=s, overrides=o) for s, o in cases])
     obs, _ = vec.reset(seed=[0, 0])
     steps = [obs]
     for k in range(300):

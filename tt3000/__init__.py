@@ -11,9 +11,9 @@ The installed package maps the checkout's folders: ``tt3000.models`` (models/), 
 everything that touches MuJoCo, rerun and the file system).  Names are imported on first use, so
 ``import tt3000`` stays light.
 
-Gymnasium: ``tt3000/ArmTracking-v0`` (docs/gym.md) is registered with Gymnasium when both are
-imported, in either order, without ``import tt3000`` importing Gymnasium (or numpy): at once if
-gymnasium is imported already, else right after its first import (a one-shot import hook).
+Gymnasium: ``tt3000/ArmTracking-v0`` (docs/gym.md) is registered by ``import tt3000`` when gymnasium
+is imported already (``import tt3000`` never imports it), so ``gymnasium.make("tt3000:tt3000/ArmTracking-v0")``
+works in any process; ``import tt3000.runner.envs`` registers it too.
 """
 
 from __future__ import annotations
@@ -68,67 +68,11 @@ def __dir__() -> list[str]:
 
 
 # -- Gymnasium registration ------------------------------------------------------------------------
-# Gymnasium 1.4 loads no plug-in entry points: an environment exists once gymnasium.register() has
-# run.  Importing gymnasium here would cost every `import tt3000` (and every command-line start)
-# numpy and gymnasium, ~0.2 s against ~4 ms (docs/gym.md); so registration waits for gymnasium.
-# The entry point is a string: the environment's module (MuJoCo) is imported only by gymnasium.make.
-
-GYM_ENV_ID = "tt3000/ArmTracking-v0"
-_GYM_ENTRY_POINT = "tt3000.runner.envs.arm_tracking:ArmTrackingEnv"
-
-
-def _register_gym_env(gymnasium: Any) -> None:
-    """Register tt3000/ArmTracking-v0 with this gymnasium module (once)."""
-    register, registry = getattr(gymnasium, "register", None), getattr(gymnasium, "registry", None)
-    if register is None or registry is None or GYM_ENV_ID in registry:
-        return
-    register(id=GYM_ENV_ID, entry_point=_GYM_ENTRY_POINT)
-
-
-# Plain classes, not importlib.abc's: importing importlib.abc costs ~6 ms (it imports importlib.resources).
-
-
-class _GymnasiumLoader:
-    """Gymnasium's own loader, then the registration; puts the original loader back on the module."""
-
-    def __init__(self, loader: Any) -> None:
-        self.loader = loader
-
-    def create_module(self, spec: Any) -> Any:
-        return self.loader.create_module(spec)
-
-    def exec_module(self, module: Any) -> None:
-        module.__loader__ = self.loader
-        if getattr(module, "__spec__", None) is not None:
-            module.__spec__.loader = self.loader
-        self.loader.exec_module(module)
-        _register_gym_env(module)
-
-
-class _RegisterOnGymnasiumImport:
-    """A one-shot meta-path finder: when ``gymnasium`` is first imported, register after it loads."""
-
-    def find_spec(self, name: str, path: Any = None, target: Any = None) -> Any:
-        if name != "gymnasium":
-            return None
-        _remove_hook()
-        spec = None
-        for finder in list(sys.meta_path):  # the real spec, from the other finders, as the import system asks them
-            find = getattr(finder, "find_spec", None)
-            spec = find(name, path, target) if find is not None else None
-            if spec is not None:
-                break
-        if spec is None or spec.loader is None or not hasattr(spec.loader, "exec_module"):
-            return spec
-        spec.loader = _GymnasiumLoader(spec.loader)
-        return spec
-
-
-def _remove_hook() -> None:
-    sys.meta_path[:] = [f for f in sys.meta_path if not isinstance(f, _RegisterOnGymnasiumImport)]
-
+# Gymnasium 1.4 loads no plug-in entry points: an environment exists once gymnasium.register() has run
+# (docs/gym.md).  `import tt3000` never imports gymnasium itself (it would cost every command-line
+# start ~0.2 s); when gymnasium is imported already, it registers: that is what makes the id
+# "tt3000:tt3000/ArmTracking-v0" resolve in any process, a fresh vector-env child included
+# (gymnasium.make imports the module before the colon).  `import tt3000.runner.envs` registers too.
 
 if "gymnasium" in sys.modules:
-    _register_gym_env(sys.modules["gymnasium"])
-elif not any(type(f).__name__ == "_RegisterOnGymnasiumImport" for f in sys.meta_path):
-    sys.meta_path.insert(0, _RegisterOnGymnasiumImport())
+    import tt3000.runner.envs  # noqa: E402, F401 - registers tt3000/ArmTracking-v0 (imports gymnasium, not MuJoCo)

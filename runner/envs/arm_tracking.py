@@ -1,11 +1,13 @@
 """``tt3000/ArmTracking-v0``: the plant, scenario and loop of ``tt3000 run`` as a Gymnasium environment.
 
-One ``step`` is one control period: the action (joint torques, N m) is applied through the
-scenario's drive (delay, saturation) and held while the physics steps through the period, as the
-runner holds a controller's output.  The environment drives the runner's own
+One ``step`` is ``decimation`` control periods (default 1): the action is turned into joint torques
+(by default a normalised action in [-1, 1] times ``action_scale``; ``action="torque"`` takes N m as
+they are), added to a base controller's torque in residual mode, applied through the scenario's
+drive (delay, saturation) and held while the physics steps through each period, as the runner holds
+a controller's output.  The environment drives the runner's own
 :class:`~tt3000.runner.sim.loop.Session` (sensor noise, divergence checks, payload switches, the
 logged rows), so an episode is a ``tt3000 run`` with the policy in the controller's place: the same
-rows, the same metrics.  docs/gym.md is the reference (spaces, reward, seeding, info).
+rows, the same metrics.  docs/gym.md is the reference (spaces, reward, seeding, info, rendering).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 from gymnasium import spaces
+from gymnasium.utils import seeding
 
 from tt3000 import models
 from tt3000.controllers.base import ArmInfo
@@ -42,6 +45,17 @@ STOP_COMPLIANCE = 1.2e-3
 NOISE_SIGMAS = 8.0
 #: Largest scenario seed (the scenario key 'seed' allows 0 .. 2**63 - 1).
 MAX_SEED = 2**63 - 1
+#: Torque (N m) of a normalised action of 1 on a joint whose scenario sets no torque limit (where it
+#: sets one, the limit).  Slotine-Li's largest command on `paper` is 378 N m; the study's start
+#: (1 rad error on T2) is the largest transient of the suite.
+DEFAULT_ACTION_SCALE = 400.0
+#: The action modes: a normalised float32 action in [-1, 1], or joint torques in N m (float64, exact).
+ACTION_MODES = ("normalized", "torque")
+OBSERVATION_DTYPES = {"float32": np.float32, "float64": np.float64}
+#: Episode length registered with Gymnasium (max_episode_steps): `paper`'s 10 s at one step per period.
+MAX_EPISODE_STEPS = 10_000
+#: Largest decimation (control periods per step).
+MAX_DECIMATION = 1000
 
 
 def _weight_matrix(value: Any) -> np.ndarray:
@@ -69,35 +83,70 @@ def _nonneg(name: str, value: Any, unit: str) -> float:
     return float(value)
 
 
+def _scale(value: Any) -> np.ndarray:
+    """action_scale as (2,) N m > 0: a number or one per joint; InputError naming it."""
+    try:
+        a = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        a = None
+    if a is not None and a.ndim == 0:
+        a = np.full(2, float(a))
+    if a is None or a.shape != (2,) or not np.all(np.isfinite(a)) or np.any(a <= 0.0) or isinstance(value, bool):
+        raise InputError(f"action_scale: expected a number > 0 or 2 of them (N m per joint at action 1), got {value!r}")
+    return a
+
+
 class ArmTrackingEnv(gymnasium.Env):
-    """The TT-3000 tracking task of a scenario, one control period per step.
+    """The TT-3000 tracking task of a scenario, ``decimation`` control periods per step.
 
     scenario: a built-in name, a TOML path or a Scenario; overrides: dotted scenario keys, as
-    ``--set`` takes them.  error_weight (W, 1/rad^2: a number, a diagonal or a 2 x 2 matrix) and
-    torque_weight (c, 1/(N m)^2) price the reward r = -(e^T W e) - c tau^T tau; divergence_cost
+    ``--set`` takes them.  action: "normalized" (default: float32 in [-1, 1], clipped, times
+    ``action_scale`` N m per joint) or "torque" (N m, float64, applied as given: the exact mode);
+    observation_dtype: "float32" (default) or "float64".  decimation: control periods per step (the
+    action is held; the loop stays at the scenario's rate).  base_controller (a registered name or
+    spec) and base_params: residual mode, the action adds to that controller's torque, computed
+    every control period.  error_weight (W, 1/rad^2: a number, a diagonal or a 2 x 2 matrix) and
+    torque_weight (c, 1/(N m)^2) price the reward r = -(e^T W e) - c tau^T tau per period; divergence_cost
     (default: W's cost of a pi rad error on both joints) is charged once per control period left when
-    the run diverges.  torque_bound (N m): the action space's bound where the scenario sets no torque
-    limit.  controller_name: how the metrics name the policy (their ``controller`` key).
+    the run diverges.  torque_bound (N m): the torque-mode action space's bound where the scenario
+    sets no torque limit.  controller_name: how the metrics name the policy (their ``controller`` key).
+    render_mode "rgb_array" renders the arm with MuJoCo's Renderer (width x height pixels).
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 1000}
 
     def __init__(
         self,
         scenario: str | Path | Scenario = "paper",
         overrides: dict[str, Any] | None = None,
         *,
+        action: str = "normalized",
+        action_scale: Any = None,
+        observation_dtype: str = "float32",
+        decimation: int = 1,
+        base_controller: Any = None,
+        base_params: dict[str, Any] | None = None,
         error_weight: Any = 1.0,
         torque_weight: float = 1e-8,
         divergence_cost: float | None = None,
         torque_bound: float = DEFAULT_TORQUE_BOUND,
         controller_name: str = "policy",
         render_mode: str | None = None,
+        width: int = 480,
+        height: int = 480,
     ) -> None:
         super().__init__()
-        if render_mode is not None:
-            raise InputError(f"render_mode: {render_mode!r} is not supported (the environment does not render; "
-                             "record a run with `tt3000 run` to watch it)")
+        if render_mode not in (None, "rgb_array"):
+            raise InputError(f"render_mode: {render_mode!r} is not supported; use 'rgb_array' (MuJoCo's offscreen "
+                             "Renderer) or None")
+        if action not in ACTION_MODES:
+            raise InputError(f"action: expected one of {', '.join(map(repr, ACTION_MODES))}, got {action!r}")
+        if observation_dtype not in OBSERVATION_DTYPES:
+            raise InputError(f"observation_dtype: expected 'float32' or 'float64', got {observation_dtype!r}")
+        if isinstance(decimation, bool) or not isinstance(decimation, (int, np.integer)) \
+                or not 1 <= int(decimation) <= MAX_DECIMATION:
+            raise InputError(f"decimation: expected an integer in 1 .. {MAX_DECIMATION} (control periods per step), "
+                             f"got {decimation!r}")
         if overrides is not None and not isinstance(overrides, dict):
             raise InputError(f"overrides: expected a dict of dotted scenario keys, got {type(overrides).__name__}")
         if isinstance(scenario, Scenario):
@@ -119,19 +168,45 @@ class ArmTrackingEnv(gymnasium.Env):
             divergence_cost = float(np.abs(self.error_weight).sum()) * math.pi**2
         self.divergence_cost = _nonneg("divergence_cost", divergence_cost, "reward units per control period")
         self.controller_name = controller_name
-        self.render_mode = None
+        self.render_mode = render_mode
+        self.action_mode = action
+        self.observation_dtype = OBSERVATION_DTYPES[observation_dtype]
+        self.decimation = int(decimation)
 
         self.plant = Plant(sc)
         self.arm_info: ArmInfo = self.plant.arm_info()
         self.control_dt = float(sc.control_dt)
         self.n_control = sc.n_control
+        #: Steps of an episode that does not diverge (the last one may hold fewer periods).
+        self.episode_steps = -(-self.n_control // self.decimation)
+        self.metadata = {**type(self).metadata, "render_fps": max(1, round(1.0 / (self.control_dt * self.decimation)))}
         limit = np.array(sc.limits.torque, dtype=float)
         self.torque_bound = np.where(np.isfinite(limit), limit, bound)
-        self.action_space = spaces.Box(-self.torque_bound, self.torque_bound, shape=(2,), dtype=np.float64)
-        low, high = self.observation_bounds(sc, self.torque_bound)
-        self.observation_space = spaces.Box(low, high, shape=(len(OBSERVATION_LABELS),), dtype=np.float64)
+        if action_scale is None:
+            scale = np.where(np.isfinite(limit), limit, DEFAULT_ACTION_SCALE)
+        else:
+            scale = _scale(action_scale)
+        self.action_scale = scale
+        self.action_scale.flags.writeable = False
+        if action == "torque":
+            if action_scale is not None:
+                raise InputError("action_scale: only for action='normalized' (action='torque' takes N m as given)")
+            self.action_space = spaces.Box(-self.torque_bound, self.torque_bound, shape=(2,), dtype=np.float64)
+        else:
+            self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        bounds_torque = self.torque_bound if action == "torque" else scale
+        self._base = None
+        if base_controller is not None:
+            from tt3000.runner.envs.bridge import ControllerPolicy
 
-        self._next_seed = int(sc.seed)
+            self._base = ControllerPolicy(base_controller, self.arm_info, **dict(base_params or {}))
+            bounds_torque = np.maximum(bounds_torque, self.torque_bound)  # the base's own torque is unbounded
+        elif base_params:
+            raise InputError("base_params: give base_controller too (the residual mode's base controller)")
+        low, high = self.observation_bounds(sc, bounds_torque)
+        self.observation_space = spaces.Box(low.astype(self.observation_dtype), high.astype(self.observation_dtype),
+                                            shape=(len(OBSERVATION_LABELS),), dtype=self.observation_dtype)
+
         self._session: Session | None = None
         self._obs: np.ndarray | None = None
         self._over = True
@@ -140,6 +215,16 @@ class ArmTrackingEnv(gymnasium.Env):
         self._policy_time = 0.0
         self._step_end = 0.0
         self.last_result: SimResult | None = None
+        self._renderer: Any = None
+        self._camera: Any = None
+        if render_mode == "rgb_array":
+            self._open_renderer(width, height)
+
+    @property
+    def exact(self) -> bool:
+        """True in the exact mode: torques in N m, float64 observations, one period per step, no base."""
+        return (self.action_mode == "torque" and self.observation_dtype is np.float64 and self.decimation == 1
+                and self._base is None)
 
     # -- spaces -----------------------------------------------------------------------------------
 
@@ -178,18 +263,23 @@ class ArmTrackingEnv(gymnasium.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode at the scenario's initial state; (observation of row 0, info).
 
-        seed: the scenario seed of this episode (the same noise as ``--set seed=SEED``); without it,
-        the first episode takes the scenario's seed and each later one the previous seed + 1.
+        seed: this episode's scenario seed (the same noise as ``--set seed=SEED``), and the seed of
+        the environment's ``np_random``; without it, the first episode takes the scenario's seed (and
+        seeds ``np_random`` with it) and each later one draws its seed from ``np_random``: one stream
+        per environment, so environments seeded differently never share noise.
         """
         if options:
             raise InputError(f"options: the environment takes no reset options, got {sorted(options)}")
         if seed is not None:
             if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) <= MAX_SEED:
                 raise InputError(f"seed: expected an integer in 0 .. 2**63 - 1, got {seed!r}")
-            self._next_seed = int(seed)
-        super().reset(seed=seed)
-        episode_seed = self._next_seed
-        self._next_seed = episode_seed + 1 if episode_seed < MAX_SEED else 0
+            episode_seed = int(seed)
+            super().reset(seed=episode_seed)
+        elif self._np_random is None:
+            episode_seed = int(self.scenario.seed)
+            self._np_random, self._np_random_seed = seeding.np_random(episode_seed)
+        else:
+            episode_seed = int(self.np_random.integers(0, MAX_SEED, endpoint=True))
         sc = self.scenario if episode_seed == self.scenario.seed else self.scenario.with_overrides({"seed": episode_seed})
         self.episode_scenario = sc
         s = self._session = Session(sc, self.plant, f"policy '{self.controller_name}'")
@@ -202,37 +292,75 @@ class ArmTrackingEnv(gymnasium.Env):
         self._over = False
         self._pending_tel = None
         self.last_result = None
+        if self._base is not None:
+            self._base.reset(None, {"t": t, "q_true": s.q_log[0], "qd_true": s.qd_log[0]})
         self._policy_time = 0.0
         self._wall0 = self._step_end = time.perf_counter()
         info = self._info(t, s.q_log[0], s.qd_log[0])
         info["seed"] = episode_seed
-        return self._obs.copy(), info
+        return self._out(self._obs), info
+
+    def _out(self, obs: np.ndarray) -> np.ndarray:
+        return obs.astype(self.observation_dtype) if self.observation_dtype is not np.float64 else obs.copy()
+
+    def _action_torque(self, action: Any) -> np.ndarray:
+        """The action as joint torques (2,) N m, before the base controller's; InputError naming 'action'."""
+        if self.action_mode == "torque":
+            try:
+                return self._session.torque(action)
+            except Stop as stop:
+                raise InputError(f"action: {stop.message}") from None
+        try:
+            a = np.asarray(action)
+        except Exception:  # noqa: BLE001 - whatever the agent gives, the message names it
+            a = None
+        if a is None or a.dtype.kind not in "fiu" or a.shape != (2,):
+            what = type(action).__name__ if a is None else f"{type(action).__name__} of {a.dtype}, shape {a.shape}"
+            raise InputError(f"action: expected 2 real numbers in [-1, 1] (normalised torques), got {what}")
+        a = a.astype(np.float64)
+        if not np.all(np.isfinite(a)):
+            raise InputError(f"action: non-finite values {a.tolist()}")
+        return np.clip(a, -1.0, 1.0) * self.action_scale
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """Apply ``action`` (joint torques (2,), N m) for one control period; Gymnasium's 5-tuple."""
+        """Apply ``action`` for ``decimation`` control periods (fewer at the episode's end); Gymnasium's 5-tuple.
+
+        The reward is the sum of the periods' rewards; ``info`` holds its parts.
+        """
         s = self._session
         if s is None or self._over:
             raise gymnasium.error.ResetNeeded("the episode is over (or never started): call reset() first")
         now = time.perf_counter()
-        try:
-            tau = s.torque(action)
-        except Stop as stop:
-            raise InputError(f"action: {stop.message}") from None
+        tau_a = self._action_torque(action)
         self._policy_time += now - self._step_end
-        row = s.row
-        e0 = float(s.ref_q[row, 0] - s.q_log[row, 0])
-        e1 = float(s.ref_q[row, 1] - s.q_log[row, 1])
-        u0, u1 = float(tau[0]), float(tau[1])
         w00, w01, w11 = self._w
-        reward = -(w00 * e0 * e0 + 2.0 * w01 * e0 * e1 + w11 * e1 * e1) - self.torque_weight * (u0 * u0 + u1 * u1)
-        s.act(tau)
+        c = self.torque_weight
+        base = self._base
+        r_err = r_tau = r_div = 0.0
+        periods = 0
         status, message = "", ""
-        tel, self._pending_tel = self._pending_tel, None
         try:
-            s.commit(row, tel)  # the row, with the telemetry a ControllerPolicy logged for it
-            with Callbacks(s):
-                s.advance(s.spc)
-            if not s.done:
+            for _ in range(self.decimation):
+                row = s.row
+                if base is not None:
+                    tau_b = s.torque(base(self._obs))
+                    tel = base.telemetry()
+                    tau = tau_b + tau_a
+                else:
+                    tau = tau_a
+                    tel, self._pending_tel = self._pending_tel, None
+                e0 = float(s.ref_q[row, 0] - s.q_log[row, 0])
+                e1 = float(s.ref_q[row, 1] - s.q_log[row, 1])
+                u0, u1 = float(tau[0]), float(tau[1])
+                r_err -= w00 * e0 * e0 + 2.0 * w01 * e0 * e1 + w11 * e1 * e1
+                r_tau -= c * (u0 * u0 + u1 * u1)
+                periods += 1
+                s.act(tau)
+                s.commit(row, tel)  # the row, with the telemetry a ControllerPolicy (or the base) logged for it
+                with Callbacks(s):
+                    s.advance(s.spc)
+                if s.done:
+                    break
                 s.apply_switches()
                 t, state, ref = s.observe()
                 self._obs = observation(state, ref)
@@ -245,16 +373,18 @@ class ArmTrackingEnv(gymnasium.Env):
         terminated = bool(status)
         truncated = not terminated and s.done
         if terminated:
-            reward -= self.divergence_cost * (s.n_ctrl - s.row)
-            obs = self._obs.copy()  # the last valid observation: the state that diverged is not one
+            r_div = -self.divergence_cost * (s.n_ctrl - s.row)
+            obs = self._out(self._obs)  # the last valid observation: the state that diverged is not one
             info = self._info(float(d.time), d.qpos[dof], d.qvel[dof])
         elif truncated:
-            obs = self._final_observation()
+            obs = self._out(self._final_observation())
             info = self._info(float(d.time), d.qpos[dof], d.qvel[dof])
             status = "ok"
         else:
             info = self._info(float(s.t_all[s.row]), s.q_log[s.row], s.qd_log[s.row])
-            obs = self._obs
+            obs = self._out(self._obs)
+        reward = r_err + r_tau + r_div
+        info.update(reward_error=r_err, reward_torque=r_tau, reward_divergence=r_div, periods=periods)
         if terminated or truncated:
             self._over = True
             info.update(self._summary(status, message))
@@ -270,6 +400,8 @@ class ArmTrackingEnv(gymnasium.Env):
         s = self._session
         if s is None or self._over:
             raise gymnasium.error.ResetNeeded("the episode is over (or never started): call reset() first")
+        if self._base is not None:
+            raise InputError("log_telemetry: in residual mode the base controller's telemetry is logged")
         self._pending_tel = telemetry
 
     def _final_observation(self) -> np.ndarray:
@@ -310,3 +442,42 @@ class ArmTrackingEnv(gymnasium.Env):
         if self.last_result is not None:
             return self.last_result
         return s.result("running", "")
+
+    # -- rendering --------------------------------------------------------------------------------
+
+    def _open_renderer(self, width: Any, height: Any) -> None:
+        import mujoco
+
+        m = self.plant.model
+        for name, value, most in (("width", width, int(m.vis.global_.offwidth)),
+                                  ("height", height, int(m.vis.global_.offheight))):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 16 <= int(value) <= most:
+                raise InputError(f"{name}: expected an integer in 16 .. {most} pixels (the model's offscreen buffer), "
+                                 f"got {value!r}")
+        try:
+            self._renderer = mujoco.Renderer(m, int(height), int(width))
+        except Exception as exc:  # noqa: BLE001 - no OpenGL backend: say how to get one
+            import os
+
+            raise InputError(f"render_mode 'rgb_array': MuJoCo's Renderer cannot start ({type(exc).__name__}: {exc}); "
+                             f"it needs an offscreen OpenGL backend: set MUJOCO_GL=egl or MUJOCO_GL=osmesa before "
+                             f"importing mujoco (MUJOCO_GL is {os.environ.get('MUJOCO_GL')!r})") from None
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        cam.lookat[:] = (0.15, 0.0, 0.35)
+        cam.distance, cam.azimuth, cam.elevation = 1.9, 90.0, -55.0
+        self._camera = cam
+
+    def render(self) -> np.ndarray | None:
+        """The arm as it is now, an RGB image (height, width, 3) uint8 (render_mode 'rgb_array'); else None."""
+        if self._renderer is None:
+            gymnasium.logger.warn("render(): the environment was made without render_mode='rgb_array'")
+            return None
+        self._renderer.update_scene(self.plant.data, camera=self._camera)
+        return self._renderer.render()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        super().close()

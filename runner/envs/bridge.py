@@ -31,6 +31,10 @@ def _arm_of(env_or_arm: Any) -> tuple[ArmInfo, Any]:
     if not isinstance(arm, ArmInfo):
         raise InputError(f"env: expected a tt3000/ArmTracking-v0 environment (or an ArmInfo), got "
                          f"{type(env_or_arm).__name__}")
+    if not getattr(env, "exact", False):
+        raise InputError("env: a controller as a policy needs the exact mode, gymnasium.make(..., action='torque', "
+                         "observation_dtype='float64') with decimation 1 and no base_controller (it returns N m "
+                         "for every control period and reads float64 observations)")
     return arm, env
 
 
@@ -39,8 +43,9 @@ class ControllerPolicy:
 
     controller: a registered name or spec (``"pd"``, ``"module:Class"``, ``"path/file.py:Class"``), a
     controller class (constructed with ``params``) or an instance (``params`` must be empty).
-    env: the environment (its ``unwrapped.arm_info`` is used, and the controller's telemetry is logged
-    into its episode, as the runner logs it) or an ArmInfo.  Call ``reset(obs, info)`` with what
+    env: the environment in the exact mode (``action="torque"``, ``observation_dtype="float64"``;
+    its ``unwrapped.arm_info`` is used, and the controller's telemetry is logged into its episode, as
+    the runner logs it) or an ArmInfo.  Call ``reset(obs, info)`` with what
     ``env.reset`` returned at the start of every episode, then ``policy(obs)`` once per step.
     """
 

@@ -229,5 +229,9 @@ print(a.shape, a.dtype, env.metadata["render_fps"], round(float(a.std()), 1) > 5
 
 
 def test_rgb_array_without_an_opengl_backend_is_a_clear_error():
+    env = ArmTrackingEnv("paper", render_mode="rgb_array")  # made (SB3's make_vec_env asks for rgb_array)
+    env.reset()
     with pytest.raises(InputError, match="MUJOCO_GL=egl"):
-        ArmTrackingEnv("paper", render_mode="rgb_array")
+        env.render()  # the renderer opens here
+    with pytest.raises(InputError, match="width"):
+        ArmTrackingEnv("paper", render_mode="rgb_array", width=5000)

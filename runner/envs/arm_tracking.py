@@ -217,8 +217,7 @@ class ArmTrackingEnv(gymnasium.Env):
         self.last_result: SimResult | None = None
         self._renderer: Any = None
         self._camera: Any = None
-        if render_mode == "rgb_array":
-            self._open_renderer(width, height)
+        self._size = self._render_size(width, height)  # the renderer itself opens at the first render()
 
     @property
     def exact(self) -> bool:
@@ -445,17 +444,21 @@ class ArmTrackingEnv(gymnasium.Env):
 
     # -- rendering --------------------------------------------------------------------------------
 
-    def _open_renderer(self, width: Any, height: Any) -> None:
-        import mujoco
-
+    def _render_size(self, width: Any, height: Any) -> tuple[int, int]:
         m = self.plant.model
         for name, value, most in (("width", width, int(m.vis.global_.offwidth)),
                                   ("height", height, int(m.vis.global_.offheight))):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 16 <= int(value) <= most:
                 raise InputError(f"{name}: expected an integer in 16 .. {most} pixels (the model's offscreen buffer), "
                                  f"got {value!r}")
+        return int(width), int(height)
+
+    def _open_renderer(self) -> None:
+        import mujoco
+
+        width, height = self._size
         try:
-            self._renderer = mujoco.Renderer(m, int(height), int(width))
+            self._renderer = mujoco.Renderer(self.plant.model, height, width)
         except Exception as exc:  # noqa: BLE001 - no OpenGL backend: say how to get one
             import os
 
@@ -470,9 +473,11 @@ class ArmTrackingEnv(gymnasium.Env):
 
     def render(self) -> np.ndarray | None:
         """The arm as it is now, an RGB image (height, width, 3) uint8 (render_mode 'rgb_array'); else None."""
-        if self._renderer is None:
+        if self.render_mode is None:
             gymnasium.logger.warn("render(): the environment was made without render_mode='rgb_array'")
             return None
+        if self._renderer is None:
+            self._open_renderer()
         self._renderer.update_scene(self.plant.data, camera=self._camera)
         return self._renderer.render()
 

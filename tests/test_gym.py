@@ -89,6 +89,13 @@ def test_the_module_form_id_resolves_in_a_fresh_process_with_nothing_imported():
                  "print(type(env.unwrapped).__name__, env.unwrapped.n_control, env.spec.max_episode_steps,\n"
                  "      type(env).__name__, 'tt3000/ArmTracking-v0' in gymnasium.registry)\n")
     assert out == ["ArmTrackingEnv 10 10000 TimeLimit True"]
+    # the package form works whatever was imported before; the short form needs gymnasium imported before tt3000
+    out = _fresh("import tt3000, gymnasium\n"
+                 "try:\n    gymnasium.make('tt3000:tt3000/ArmTracking-v0')\nexcept Exception as exc:\n"
+                 "    print(type(exc).__name__)\n"
+                 "env = gymnasium.make('tt3000.runner.envs:tt3000/ArmTracking-v0', overrides={'duration': 0.01})\n"
+                 "print(env.unwrapped.n_control)\n")
+    assert out == ["NamespaceNotFound", "10"]
 
 
 @pytest.mark.parametrize("how", ["gymnasium, then tt3000", "tt3000.runner.envs", "tt3000, then gymnasium"])

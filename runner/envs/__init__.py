@@ -15,8 +15,10 @@ import importlib
 from typing import Any
 
 ENV_ID = "tt3000/ArmTracking-v0"
-#: The id that resolves in any process, a fresh child included: Gymnasium imports ``tt3000`` first.
-ENV_ID_ANYWHERE = "tt3000:" + ENV_ID
+#: The id that resolves in any process, whatever was imported before (a fresh vector-env child
+#: included): Gymnasium imports this package first, which registers.  The short form
+#: "tt3000:tt3000/ArmTracking-v0" works where gymnasium was imported before tt3000 (a fresh process).
+ENV_ID_ANYWHERE = "tt3000.runner.envs:" + ENV_ID
 ENTRY_POINT = "tt3000.runner.envs.arm_tracking:ArmTrackingEnv"
 #: Registered episode limit (gymnasium's TimeLimit): `paper`'s 10 s at one step per control period.
 MAX_EPISODE_STEPS = 10_000

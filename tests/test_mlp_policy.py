@@ -17,7 +17,7 @@ import pytest
 
 import tt3000
 from tt3000.controllers.base import ConfigError
-from tt3000.controllers.mlp_policy import FORMAT, MLPPolicy, PolicySpec, save_policy
+from tt3000.controllers.mlp_policy import FORMAT, SHIPPED, MLPPolicy, PolicySpec, save_policy
 from tt3000.runner.testing import check_controller
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -173,6 +173,16 @@ def test_the_runner_never_imports_torch_for_a_policy():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd="/")
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["ok", "False", "False", "False"]
+
+
+def test_the_shipped_policy_passes_the_contract_kit_and_runs():
+    assert SHIPPED.is_file() and SHIPPED.with_suffix(".npz").is_file()
+    spec = PolicySpec(SHIPPED)
+    assert spec.base_name == "pd" and spec.decimation == 10 and spec.normalize
+    assert spec.header["train"]["timesteps"] > 0
+    check_controller("mlp_policy")
+    run = tt3000.run("mlp_policy", "suite-nominal", overrides={"duration": 2.0})
+    assert run.status == "ok"
 
 
 def test_sb3_predict_is_the_numpy_network():

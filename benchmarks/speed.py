@@ -16,7 +16,9 @@ and are checked against the project's targets:
   faster than 1 (in a process of its own that, like the command, has not imported rerun).
 
 It also reports whole processes as a user starts them (no target): ``python -c "import mujoco"``,
-``tt3000 --help``, ``tt3000 list`` and ``tt3000 run --no-record`` of pd on paper.
+``tt3000 --help``, ``tt3000 list`` and ``tt3000 run --no-record`` of pd on paper; and the cost of one
+``update`` of each controller against PD's (no target; ``--updates-only`` measures just that): the
+update called alone, 2000 times along the study's references, with the ArmInfo the runner gives.
 
 Exit code 0 when every target is met, 1 otherwise.
 """
@@ -102,6 +104,58 @@ def time_outputs(scenario: Any, tmp: Path) -> tuple[float, float]:
     return run, time.perf_counter() - t0
 
 
+#: Controllers whose per-update cost is reported against PD's.
+UPDATE_CONTROLLERS = ("pd", "computed_torque", "slotine_li", "iafc", "sliding_mode", "nn_adaptive", "ladrc", "repetitive")
+UPDATE_STEPS = 2000
+
+
+def time_updates(spec: str, params: dict[str, Any] | None = None) -> float:
+    """Seconds per ``update`` (mean of UPDATE_STEPS calls) along the paper's cosine references at 1 kHz,
+    the state 0.01 rad behind the reference; the controller configured with the runner's ArmInfo."""
+    from tt3000.controllers.base import JointState, Reference
+    from tt3000.runner.testing import nominal_arm_info
+
+    dt = 0.001
+    ctrl = instantiate(spec, params or {})[0]
+    ctrl.configure(nominal_arm_info(dt))
+    amp, w = np.radians([30.0, 45.0]), 2.0 * np.pi
+    steps = []
+    for k in range(UPDATE_STEPS):
+        t = k * dt
+        ref = Reference(amp * (1 - np.cos(w * t)), amp * w * np.sin(w * t), amp * w * w * np.cos(w * t))
+        steps.append((t, JointState(ref.q_m - 0.01, ref.qd_m), ref))
+    ctrl.reset(0.0, steps[0][1])
+    t0 = time.perf_counter()
+    for t, state, ref in steps:
+        ctrl.update(t, dt, state, ref)
+        ctrl.telemetry()
+    return (time.perf_counter() - t0) / UPDATE_STEPS
+
+
+def update_costs(repeats: int, params: dict[str, dict[str, Any]]) -> dict[str, float]:
+    """Median seconds per update of each installed UPDATE_CONTROLLERS entry, the controllers interleaved."""
+    available = discover()
+    names = [c for c in UPDATE_CONTROLLERS if c in available and available[c].cls is not None]
+    times: dict[str, list[float]] = {c: [] for c in names}
+    for c in names:  # warm-up
+        time_updates(c, params.get(c))
+    for _ in range(repeats):
+        for c in names:
+            times[c].append(time_updates(c, params.get(c)))
+    return {c: statistics.median(v) for c, v in times.items()}
+
+
+def print_update_costs(cost: dict[str, float]) -> dict[str, dict[str, float]]:
+    """Print per-update cost and its ratio to PD's; return them for the JSON."""
+    print(f"{'one update (+ telemetry)':28} {'median (us)':>11} {'/ PD':>7}")
+    out = {}
+    for c, v in cost.items():
+        ratio = v / cost["pd"]
+        out[c] = {"update_s": v, "ratio_to_pd": ratio}
+        print(f"{c:28} {v * 1e6:11.1f} {ratio:6.2f}x")
+    return out
+
+
 def time_sweep(workers: int, tmp: Path, k: int) -> float:
     """Seconds for a sweep of 8 pd runs of paper (8 replicates, ``tt3000 sweep``'s run_sweep) into a fresh
     directory."""
@@ -162,9 +216,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--json", default="benchmarks/speed.json", help="where to write the results")
     ap.add_argument("--sweeps", type=int, metavar="N", help=argparse.SUPPRESS)  # the child of time_sweeps
+    ap.add_argument("--updates-only", action="store_true",
+                    help="measure and print only the per-update cost of each controller against PD (no JSON)")
     args = ap.parse_args(argv)
     if args.sweeps is not None:
         return _sweeps_main(args.sweeps)
+    if args.updates_only:
+        print_update_costs(update_costs(args.repeats, {}))
+        return 0
 
     scenario = load_scenario("paper")
     available = discover()
@@ -198,6 +257,7 @@ def main(argv: list[str] | None = None) -> int:
                 time_process(["-m", "tt3000", "run", "--controller", "pd", "--scenario", "paper", "--out",
                               str(tmp / f"proc-{k}"), "--no-record"], tmp))
     times.update(time_sweeps(max(3, args.repeats // 2)))
+    per_update = update_costs(args.repeats, {})
 
     med = {k: statistics.median(v) for k, v in times.items()}
     ratios = [
@@ -221,6 +281,8 @@ def main(argv: list[str] | None = None) -> int:
         shown = f"{value * 100:.1f} %" if "recording" in name else f"{value:.2f}x"
         tshown = f"{op} {target * 100:.0f} %" if "recording" in name else f"{op} {target:g}x"
         print(f"{name:36} {shown:>9} {tshown:>9}  {'ok' if passed else 'MISSED'}")
+    print()
+    update_table = print_update_costs(per_update)
     out = {
         "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "python": sys.version.split()[0]},
         "versions": versions(),
@@ -229,6 +291,7 @@ def main(argv: list[str] | None = None) -> int:
         "all_s": times,
         "ratios": {name: {"value": value, "target": f"{op} {target}", "ok": (value <= target if op == "<=" else value >= target)}
                    for name, value, op, target in ratios},
+        "update_cost": update_table,
     }
     path = Path(args.json)
     path.parent.mkdir(parents=True, exist_ok=True)

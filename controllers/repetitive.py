@@ -1,12 +1,12 @@
-"""Repetitive control (Hara, Yamamoto, Omata and Nakano 1988), sampled, as a plug-in on a PD base law.
+"""Repetitive control (Hara, Yamamoto, Omata and Nakano 1988), sampled, as a plug-in on a stabilising base law.
 
-    tau[k]    = Kp e[k] + Kd e_dot[k] + tau_ff[k] + u_rc[k],   e = q_m - q,   tau_fb = Kp e + Kd e_dot
-    u_rc[k]   = g * sum_i q_i (u_rc[k-N+i] + k_rc tau_fb[k-N+d+i]),   i = -1, 0, 1,   (q_-1, q_0, q_1) = (a, 1-2a, a)
+    tau[k]  = tau_fb[k] + tau_ff[k] + u_rc[k],   tau_fb = Kp e + Kd e_dot (base 'pd'; or computed torque)
+    u_rc[k] = sum_i q_i (u_rc[k-N+i] + k_rc tau_fb[k-N+d+i]),   i = -m..m   (q: zero-phase Hann, DC gain g)
 
-with N = period / dt samples (the task's period, designer knowledge: default 1 s), a zero-phase
-low-pass Q (weight a, gain g <= 1: Hara's modified repetitive controller, Q < 1 for robustness) and a
-phase lead of d = lead / dt samples.  tau_ff is the nominal eq. 4.2 inverse dynamics along the
-reference (or none).  Equations, deviations from the source, measurements: docs/repetitive.md.
+N = period / dt samples (the task's period, designer knowledge: default 1 s), d = lead / dt samples of
+phase lead, Q < 1 at high frequencies for robustness (Hara's modified repetitive controller).  tau_ff is
+eq. 4.2's inverse dynamics along the reference (or none); the memory records tau_fb only after
+``learn_after``.  Equations, deviations from the source, measurements: docs/repetitive.md.
 """
 
 from __future__ import annotations
@@ -48,16 +48,16 @@ class Repetitive(ControllerBase):
     description = "repetitive control (Hara et al. 1988): periodic memory with Q filter, on PD + nominal feedforward"
     params: ClassVar[dict[str, Param]] = {
         "kp": Param(1500.0, "base PD proportional gain, N m/rad (one or per joint)", kind="vector", low=0.0,
-                    tune=(50.0, 2e4)),
+                    high=1e7, tune=(50.0, 2e4)),
         "kd": Param(40.0, "base PD derivative gain, N m s/rad (one or per joint)", kind="vector", low=0.0,
-                    tune=(1.0, 60.0)),
+                    high=1e5, tune=(1.0, 60.0)),
         "base": Param("pd", "the stabilising base law: 'pd' (torque-space kp, kd) or 'computed_torque' "
                       "(M0(q) (ct_kp e + ct_kv e_dot), M0 eq. 4.2's M with eigenvalues floored)", kind="str",
                       choices=("pd", "computed_torque")),
         "ct_kp": Param(500.0, "computed-torque base: proportional gain, 1/s^2 (one or per joint)", kind="vector",
-                       low=0.0, tune=(50.0, 5000.0)),
+                       low=0.0, high=1e7, tune=(50.0, 5000.0)),
         "ct_kv": Param(45.0, "computed-torque base: derivative gain, 1/s (one or per joint)", kind="vector", low=0.0,
-                       tune=(5.0, 150.0)),
+                       high=1e5, tune=(5.0, 150.0)),
         "inertia_floor": Param(0.05, "computed-torque base: lower bound of M0's eigenvalues, kg m^2", low=1e-4,
                                high=10.0),
         "feedforward": Param("nominal", "base feedforward: 'nominal' (eq. 4.2 inverse dynamics with friction "
@@ -82,6 +82,8 @@ class Repetitive(ControllerBase):
 
     def configure(self, arm: ArmInfo) -> None:
         super().configure(arm)
+        if arm.n != 2:
+            raise ConfigError(f"Repetitive: the feedforward is the two-link eq. 4.2 model (2 joints), got {arm.n}")
         n = arm.n
         self.kp = self.vector("kp", n)
         self.kd = self.vector("kd", n)
@@ -91,6 +93,9 @@ class Repetitive(ControllerBase):
         self.ct_kp = self.vector("ct_kp", n)
         self.ct_kv = self.vector("ct_kv", n)
         self._model = arm.nominal
+        nom, fr = arm.nominal, arm.nominal.friction
+        self._abcd = (nom.a1, nom.a2, nom.a3, nom.a4)
+        self._fr = tuple(tuple(x.tolist()) for x in (fr.fv_plus, fr.fc_plus, fr.fv_minus, fr.fc_minus))
         lim = np.asarray(arm.torque_limit, dtype=float)
         self._limit = lim if np.any(np.isfinite(lim)) else None
         self._set_dt(arm.control_dt)
@@ -106,18 +111,19 @@ class Repetitive(ControllerBase):
         self._dt, self.N, self.d, self.m = dt, N, d, m
         self._k_learn = math.ceil(self.p["learn_after"] / dt - 1e-9)  # first sample (from the reset) recorded
         self.q_taps = q_filter(m, self.p["q_gain"])
-        self._offsets = np.arange(-m, m + 1)
         # Ring buffers of absolute sample index k (slot k mod size), zero before the first period.
         self._size = N + m + 1
         self._U = np.zeros((self._size, self.arm.n))  # u_rc[k]
-        self._E = np.zeros((self._size, self.arm.n))  # tau_fb[k]
+        # w[j] = u_rc[j] + k_rc tau_fb[j + d], known at time j + d; stored twice (slots s and s + size) so that
+        # the 2m + 1 taps one period back are one contiguous slice
+        self._W = np.zeros((2 * self._size, self.arm.n))
         self._k = 0
         self._u = np.zeros(self.arm.n)
         self._fb = np.zeros(self.arm.n)
 
     def reset(self, t: float, state: JointState) -> None:
         self._U[:] = 0.0
-        self._E[:] = 0.0
+        self._W[:] = 0.0
         self._k = 0
         self._u = np.zeros(self.arm.n)
         self._fb = np.zeros(self.arm.n)
@@ -137,22 +143,45 @@ class Repetitive(ControllerBase):
             fb = M0 @ (self.ct_kp * e + self.ct_kv * e_dot)
         else:
             fb = self.kp * e + self.kd * e_dot
-        self._E[k % size] = fb if k >= self._k_learn else 0.0
-        # u_rc[j] and tau_fb[j + d], one period back, over the Q filter's taps.  A negative index (before
-        # k = 0) falls on a slot of index >= k + 1, not yet written since the reset: it reads 0, as it must.
-        j = k - N + self._offsets
-        u = self.q_taps @ (self._U[j % size] + self.k_rc * self._E[(j + d) % size])
+        # w[k - N - m .. k - N + m], one period back, over the Q filter's taps (all known: d + m <= N - 1).  An
+        # index before k = 0 that was never written falls on a slot not yet written since the reset: it reads 0.
+        start = (k - N - self.m) % size
+        u = self.q_taps @ self._W[start:start + 2 * self.m + 1]
         self._U[k % size] = u
+        j = k - d  # w[j] is complete now (u_rc[j] for j < 0 is 0)
+        w = self.k_rc * fb if k >= self._k_learn else np.zeros_like(fb)
+        if j >= 0:
+            w = w + self._U[j % size]
+        s = j % size
+        self._W[s] = w
+        self._W[s + size] = w
         tau = fb + u
         if self._ff and self._ct:  # computed torque: M0(q) qdd_m + h(q, qd) + F(qd_m)
             tau = tau + M0 @ ref.qdd_m + self._model.bias(state.q, state.qd) + self._model.friction.torque(ref.qd_m)
         elif self._ff:  # PD: the nominal inverse dynamics along the reference
-            tau = tau + self._model.inverse_dynamics(ref.q_m, ref.qd_m, ref.qdd_m)
+            tau = tau + self._reference_torque(ref)
         if self._limit is not None:
             tau = np.clip(tau, -self._limit, self._limit)
         self._k = k + 1
         self._u, self._fb = u, fb
         return tau
+
+    def _reference_torque(self, ref: Reference) -> np.ndarray:
+        """Eq. 4.2's M(q_m) qdd_m + h(q_m, qd_m) + F(qd_m), (2,) N m, in scalar arithmetic (the per-update cost)."""
+        a1, a2, a3, a4 = self._abcd
+        q2 = float(ref.q_m[1])
+        v1, v2 = ref.qd_m.tolist()
+        w1, w2 = ref.qdd_m.tolist()
+        c, sn = math.cos(q2), math.sin(q2)
+        m12 = a2 + a3 * c
+        out = [(a1 + 2.0 * a3 * c) * w1 + m12 * w2 - a3 * (2.0 * v1 * v2 + v2 * v2) * sn,
+               m12 * w1 + a4 * w2 + a3 * v1 * v1 * sn]
+        for i, v in ((0, v1), (1, v2)):
+            if v > 0.0:
+                out[i] += self._fr[0][i] * v + self._fr[1][i]
+            elif v < 0.0:
+                out[i] += self._fr[2][i] * v + self._fr[3][i]
+        return np.array(out)
 
     def telemetry(self) -> dict[str, Any]:
         return {"u_rc": self._u.copy(), "tau_fb": self._fb.copy()}

@@ -188,6 +188,20 @@ def test_computed_torque_base_by_hand():
         np.testing.assert_allclose(c.telemetry()["tau_fb"], fb, rtol=1e-10)
 
 
+def test_reference_feedforward_is_eq42_at_every_state():
+    arm = nominal_arm_info(0.001)
+    c = configured(kp=0.0, kd=0.0, k_rc=0.0)
+    rng = np.random.default_rng(9)
+    for k in range(100):
+        qm, qdm, qddm = rng.uniform(-3, 3, 2), rng.uniform(-6, 6, 2), rng.uniform(-50, 50, 2)
+        if k % 4 == 0:
+            qdm[k % 2] = 0.0  # at rest the law's friction is 0
+        st = JointState(rng.uniform(-3, 3, 2), rng.uniform(-6, 6, 2))
+        c.reset(0.0, st)
+        want = arm.nominal.inverse_dynamics(qm, qdm, qddm)
+        np.testing.assert_allclose(c.update(0.0, 0.001, st, Reference(qm, qdm, qddm)), want, rtol=1e-12, atol=1e-12)
+
+
 def test_period_must_be_whole_control_periods_and_the_lead_in_the_past():
     assert samples(1.0, 0.004, "period") == 250 and samples(1.0, 0.0002, "period") == 5000
     with pytest.raises(ConfigError, match=r"parameter 'period'.*whole number of control periods"):
@@ -213,3 +227,24 @@ def test_declared_tune_ranges_inside_the_allowed_ranges():
         if p.tune is not None:
             lo, hi = p.tune
             assert (p.low is None or lo >= p.low) and (p.high is None or hi <= p.high), name
+
+
+# -- closed loop on the simulated arm (docs/repetitive.md's claims) -------------------------------
+
+
+def test_on_the_arm_it_learns_the_periodic_disturbance_and_not_the_incommensurate_one():
+    from tt3000.runner.config.scenario import load_scenario
+    from tt3000.runner.results.metrics import compute_metrics
+    from tt3000.runner.sim.loop import simulate
+
+    def last(name, **params):
+        sc = load_scenario(name, {"duration": 7.0})
+        res = simulate(sc, Repetitive(**params))
+        assert res.status == "ok"
+        m = compute_metrics(res, sc)
+        return np.array([m["t1"]["rms_error_deg_last_period"], m["t2"]["rms_error_deg_last_period"]])
+
+    learned, base = last("suite-disturbance-100pct"), last("suite-disturbance-100pct", k_rc=0.0)
+    assert np.all(learned < 0.1) and np.all(base > 1.0), (learned, base)  # 100 N m at 1 Hz: learned away
+    inc, inc_base = last("suite-disturbance-incommensurate"), last("suite-disturbance-incommensurate", k_rc=0.0)
+    assert np.all(inc > 0.9 * inc_base), (inc, inc_base)  # at sqrt(2) Hz learning does not help

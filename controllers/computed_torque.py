@@ -11,7 +11,9 @@ inertia knowledge the steady-state error is 0.46 / 1.18 deg that way, 0.02 / 0.0
 acceleration space, so they scale with the inertia.  ``payload`` (kg) adds an assumed point mass at
 the tool flange to the nominal model (a designer who knows the load); default 0.  ``min_eig``
 (kg m^2) raises M_hat's eigenvalues to a floor, the repair a designer who notices erratum 1 would
-make; default 0 keeps eq. 4.2 as printed.
+make; default 0 keeps eq. 4.2 as printed.  ``structure`` chooses the friction law of F_hat: "exact"
+(the identified asymmetric table, default), "symmetric" (its symmetric mean) or "rigid" (none: the
+rigid body only); controllers/structure.py.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from tt3000.controllers.base import ArmInfo, ControllerBase, JointState, Param, Reference
+from tt3000.controllers.structure import STRUCTURES, friction_torque
 
 
 class ComputedTorque(ControllerBase):
@@ -34,6 +37,9 @@ class ComputedTorque(ControllerBase):
         "kv": Param(45.0, "derivative gain, 1/s (one or per joint)", kind="vector", low=0.0, tune=(5.0, 150.0)),
         "friction": Param("desired", "friction compensation at the 'desired' or 'measured' velocity, or 'none'",
                           kind="str", choices=("measured", "desired", "none")),
+        "structure": Param("exact", "model structure of the friction feedforward: 'exact' (the identified "
+                           "asymmetric table), 'symmetric' (its symmetric mean) or 'rigid' (no friction)",
+                           kind="str", choices=STRUCTURES),
         "payload": Param(0.0, "assumed payload at the flange in the nominal model, kg", low=0.0),
         "min_eig": Param(0.0, "eigenvalue floor applied to M_hat, kg m^2 (0: eq. 4.2 as printed)", low=0.0),
     }
@@ -53,10 +59,14 @@ class ComputedTorque(ControllerBase):
             M = _eigen_floor(M, self.p["min_eig"])
         tau = M @ v + self.model.bias(state.q, state.qd)
         mode = self.p["friction"]
-        if mode == "measured":
-            tau = tau + self.model.friction.torque(state.qd)
-        elif mode == "desired":
-            tau = tau + self.model.friction.torque(ref.qd_m)
+        structure = self.p["structure"]
+        if structure == "exact":  # the table itself (the default, as before the structure choice)
+            if mode == "measured":
+                tau = tau + self.model.friction.torque(state.qd)
+            elif mode == "desired":
+                tau = tau + self.model.friction.torque(ref.qd_m)
+        elif structure != "rigid" and mode != "none":
+            tau = tau + friction_torque(structure, self.model.friction, state.qd if mode == "measured" else ref.qd_m)
         return tau
 
     def telemetry(self) -> dict[str, Any]:

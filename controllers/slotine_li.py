@@ -2,9 +2,11 @@
 
     s = e_dot + Lambda e,   tau = Y(q, qd, qr_dot, qr_dd) a_hat - K_D s,   a_hat_dot = -Gamma Y^T s
 
-with e = q - q_m and 12 parameters (inertia b1..b4 and the asymmetric friction of each joint), so
-that the plant has an exact parameter vector; integrated once per control period, with a box
-projection from designer knowledge.  The design, the gains and the measurements: docs/slotine_li.md.
+with e = q - q_m and, by default, 12 parameters (inertia b1..b4 and the asymmetric friction of each
+joint), so that the plant has an exact parameter vector; ``regressor`` = "symmetric" (8: symmetric
+viscous and Coulomb friction) or "rigid" (4: the textbook rigid-body regressor) give it less
+structure.  Integrated once per control period, with a box projection from designer knowledge.
+The design, the gains and the measurements: docs/slotine_li.md.
 """
 
 from __future__ import annotations
@@ -15,16 +17,23 @@ from typing import Any, ClassVar
 import numpy as np
 
 from tt3000.controllers.base import ArmInfo, ConfigError, ControllerBase, JointState, Param, Reference
+from tt3000.controllers.structure import STRUCTURES, symmetric_coefficients
 
-__all__ = ["PARAM_NAMES", "SlotineLi", "mass_matrix", "regressor"]
+__all__ = ["PARAM_NAMES", "REGRESSOR_PARAMS", "SlotineLi", "mass_matrix", "regressor"]
 
-#: Names of the 12 parameters, in the order of a_hat and of the regressor columns.
+#: Names of the 12 parameters of the exact regressor, in the order of a_hat and of the regressor columns.
 PARAM_NAMES: tuple[str, ...] = (
     "b1", "b2", "b3", "b4",
     "fv_plus_t1", "fv_minus_t1", "fc_plus_t1", "fc_minus_t1",
     "fv_plus_t2", "fv_minus_t2", "fc_plus_t2", "fc_minus_t2",
 )
 N_PARAMS = len(PARAM_NAMES)
+#: Parameter names (column order) of each regressor structure.
+REGRESSOR_PARAMS: dict[str, tuple[str, ...]] = {
+    "exact": PARAM_NAMES,
+    "symmetric": ("b1", "b2", "b3", "b4", "fv_t1", "fc_t1", "fv_t2", "fc_t2"),
+    "rigid": ("b1", "b2", "b3", "b4"),
+}
 
 
 def _fill_regressor(Y: np.ndarray, q2: float, qd1: float, qd2: float,
@@ -52,15 +61,46 @@ def _fill_regressor(Y: np.ndarray, q2: float, qd1: float, qd2: float,
         Y[row, k + 3] = 1.0 if neg else 0.0
 
 
-def regressor(q: np.ndarray, qd: np.ndarray, qr_dot: np.ndarray, qr_dd: np.ndarray) -> np.ndarray:
-    """Slotine-Li regressor Y, (2, 12), with Y a = M(q) qr_dd + C(q, qd) qr_dot + F(qd).
+def _fill_symmetric(Y: np.ndarray, q2: float, qd1: float, qd2: float,
+                    qr1: float, qr2: float, qrr1: float, qrr2: float) -> None:
+    """Y, (2, 8), of the symmetric-friction regressor, in place (Y zeroed): inertia as the exact one,
+    then per joint [qd, sign(qd)] (sign 0 at rest)."""
+    _fill_rigid(Y, q2, qd1, qd2, qr1, qr2, qrr1, qrr2)
+    for row, v in ((0, qd1), (1, qd2)):
+        k = 4 + 2 * row
+        Y[row, k] = v
+        Y[row, k + 1] = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
+
+
+def _fill_rigid(Y: np.ndarray, q2: float, qd1: float, qd2: float,
+                qr1: float, qr2: float, qrr1: float, qrr2: float) -> None:
+    """Y, (2, >= 4), of the rigid body alone (the first four columns), in place (Y zeroed)."""
+    c = math.cos(q2)
+    sn = math.sin(q2)
+    Y[0, 0] = qrr1
+    Y[0, 1] = qrr2
+    Y[0, 2] = c * (2.0 * qrr1 + qrr2) - sn * (qd2 * qr1 + (qd1 + qd2) * qr2)
+    Y[1, 1] = qrr1
+    Y[1, 2] = c * qrr1 + sn * qd1 * qr1
+    Y[1, 3] = qrr2
+
+
+_FILL = {"exact": _fill_regressor, "symmetric": _fill_symmetric, "rigid": _fill_rigid}
+
+
+def regressor(q: np.ndarray, qd: np.ndarray, qr_dot: np.ndarray, qr_dd: np.ndarray,
+              structure: str = "exact") -> np.ndarray:
+    """Slotine-Li regressor Y, (2, p), with Y a = M(q) qr_dd + C(q, qd) qr_dot + F(qd).
 
     q: (2,) rad.  qd: (2,) rad/s (measured; also selects the friction direction).
-    qr_dot: (2,) rad/s.  qr_dd: (2,) rad/s^2.  Columns in the order of PARAM_NAMES.
+    qr_dot: (2,) rad/s.  qr_dd: (2,) rad/s^2.  ``structure``: "exact" (p = 12, columns in the order
+    of PARAM_NAMES), "symmetric" (p = 8) or "rigid" (p = 4, F = 0); REGRESSOR_PARAMS names the columns.
     """
-    Y = np.zeros((2, N_PARAMS))
-    _fill_regressor(Y, float(q[1]), float(qd[0]), float(qd[1]),
-                    float(qr_dot[0]), float(qr_dot[1]), float(qr_dd[0]), float(qr_dd[1]))
+    if structure not in _FILL:
+        raise ValueError(f"regressor structure {structure!r}: expected one of {', '.join(STRUCTURES)}")
+    Y = np.zeros((2, len(REGRESSOR_PARAMS[structure])))
+    _FILL[structure](Y, float(q[1]), float(qd[0]), float(qd[1]),
+                     float(qr_dot[0]), float(qr_dot[1]), float(qr_dd[0]), float(qr_dd[1]))
     return Y
 
 
@@ -72,11 +112,14 @@ def mass_matrix(a: np.ndarray, q2: float) -> np.ndarray:
 
 
 class SlotineLi(ControllerBase):
-    """Slotine and Li's adaptive controller with the arm's full 12-parameter regressor."""
+    """Slotine and Li's adaptive controller with the arm's full 12-parameter regressor (by default)."""
 
     name = "slotine_li"
     description = "Slotine-Li adaptive control: inertia (b1..b4) and asymmetric friction estimated on line"
     params: ClassVar[dict[str, Param]] = {
+        "regressor": Param("exact", "model structure: 'exact' (rigid body + asymmetric friction, 12 parameters, "
+                           "the simulator's), 'symmetric' (symmetric viscous and Coulomb friction, 8) or 'rigid' "
+                           "(the textbook rigid body, 4)", kind="str", choices=STRUCTURES),
         "lam": Param(20.0, "Lambda, sliding-surface slope s = e_dot + Lambda e, 1/s (one or per joint)",
                      kind="vector", low=0.0, tune=(5.0, 60.0)),
         "kd": Param((28.0, 5.0), "K_D, torque-space gain on s, N m s/rad (one or per joint)",
@@ -94,10 +137,10 @@ class SlotineLi(ControllerBase):
         "inertia_box": Param((0.0, 1.5), "box of b1..b4 as factors (low, high): low x nominal <= b_j <= high x "
                              "(nominal with the rated payload at the flange)", kind="list", low=0.0),
         "friction_box": Param(3.0, "box of each friction parameter: |a_j| <= factor x |nominal a_j|", low=0.0),
-        "a_low": Param(None, "explicit lower bounds of a_hat (12 numbers, order of PARAM_NAMES); "
-                       "replace the box's lower side", kind="list"),
-        "a_high": Param(None, "explicit upper bounds of a_hat (12 numbers, order of PARAM_NAMES); "
-                        "replace the box's upper side", kind="list"),
+        "a_low": Param(None, "explicit lower bounds of a_hat (one per parameter of the regressor, order of "
+                       "REGRESSOR_PARAMS: 12 for 'exact'); replace the box's lower side", kind="list"),
+        "a_high": Param(None, "explicit upper bounds of a_hat (one per parameter of the regressor, order of "
+                        "REGRESSOR_PARAMS: 12 for 'exact'); replace the box's upper side", kind="list"),
     }
 
     def __init__(self, **params: Any) -> None:
@@ -110,19 +153,23 @@ class SlotineLi(ControllerBase):
         ib = self.p["inertia_box"]
         if len(ib) != 2 or ib[0] > ib[1]:
             raise ConfigError(f"parameter 'inertia_box': expected two factors (low, high) with low <= high, got {list(ib)}")
+        self.structure = self.p["regressor"]
+        self.param_names = REGRESSOR_PARAMS[self.structure]
+        n = len(self.param_names)
+        self._fill = _FILL[self.structure]
         self._explicit: list[np.ndarray | None] = []
         for key in ("a_low", "a_high"):
             v = self.p[key]
             if v is not None and self.p["projection"] == "none":
                 raise ConfigError(f"parameter '{key}': bounds need projection = 'box' (it is 'none')")
-            if v is not None and len(v) != N_PARAMS:
-                raise ConfigError(f"parameter '{key}': expected {N_PARAMS} numbers ({', '.join(PARAM_NAMES)}), "
-                                  f"got {len(v)}")
+            if v is not None and len(v) != n:
+                raise ConfigError(f"parameter '{key}': expected {n} numbers for regressor = {self.structure!r} "
+                                  f"({', '.join(self.param_names)}), got {len(v)}")
             self._explicit.append(None if v is None else np.array(v, dtype=float))
-        self.a_hat = np.zeros(N_PARAMS)
-        self._Y = np.zeros((2, N_PARAMS))
+        self.a_hat = np.zeros(n)
+        self._Y = np.zeros((2, n))
         self._s = np.zeros(2)
-        self._g = np.zeros(N_PARAMS)
+        self._g = np.zeros(n)
         self._q2 = self._s1 = self._s2 = 0.0
         self._dt = math.nan
 
@@ -135,9 +182,9 @@ class SlotineLi(ControllerBase):
         self.kd = self.vector("kd", 2)
         gv = self.vector("gamma_viscous", 2)
         gc = self.vector("gamma_coulomb", 2)
-        self.gamma = np.array([*self._gamma_inertia,
-                               gv[0], gv[0], gc[0], gc[0],
-                               gv[1], gv[1], gc[1], gc[1]], dtype=float)
+        friction_gains = {"exact": [gv[0], gv[0], gc[0], gc[0], gv[1], gv[1], gc[1], gc[1]],
+                          "symmetric": [gv[0], gc[0], gv[1], gc[1]], "rigid": []}[self.structure]
+        self.gamma = np.array([*self._gamma_inertia, *friction_gains], dtype=float)
         self.a0 = self.initial_estimate(arm)
         self._project = self.p["projection"] == "box"
         if self._project:
@@ -146,46 +193,52 @@ class SlotineLi(ControllerBase):
                 lo = self._explicit[0]
             if self._explicit[1] is not None:
                 hi = self._explicit[1]
-            bad = [PARAM_NAMES[i] for i in np.flatnonzero(lo > hi)]
+            bad = [self.param_names[i] for i in np.flatnonzero(lo > hi)]
             if bad:
                 raise ConfigError(f"parameters 'a_low', 'a_high': lower bound above upper bound for {', '.join(bad)}")
-            outside = [PARAM_NAMES[i] for i in np.flatnonzero((self.a0 < lo) | (self.a0 > hi))]
+            outside = [self.param_names[i] for i in np.flatnonzero((self.a0 < lo) | (self.a0 > hi))]
             if outside:
                 raise ConfigError(f"projection box: the initial estimate (a0 = {self.p['a0']!r}) lies outside the "
                                   f"bounds for {', '.join(outside)}; widen the bounds or change 'a0'")
         else:
-            lo, hi = np.full(N_PARAMS, -np.inf), np.full(N_PARAMS, np.inf)
+            lo, hi = np.full(self.a0.size, -np.inf), np.full(self.a0.size, np.inf)
         self.a_low, self.a_high = lo, hi
         self._low_list, self._high_list = lo.tolist(), hi.tolist()
         self._lam = tuple(self.lam.tolist())
         self._kd = tuple(self.kd.tolist())
         self._dt = math.nan
         self.a_hat = self.a0.copy()
-        self._names = tuple(f"a_hat/{n}" for n in PARAM_NAMES)
+        self._names = tuple(f"a_hat/{n}" for n in self.param_names)
 
     def initial_estimate(self, arm: ArmInfo) -> np.ndarray:
-        """a_hat(0), (12,), from the nominal model ('nominal') or zeros ('zero')."""
+        """a_hat(0), (p,), from the nominal model ('nominal') or zeros ('zero')."""
         if self.p["a0"] == "zero":
-            return np.zeros(N_PARAMS)
-        return self._nominal_vector(arm)
+            return np.zeros(len(self.param_names))
+        return self._nominal_vector(arm, self.structure)
 
     @staticmethod
-    def _nominal_vector(arm: ArmInfo) -> np.ndarray:
+    def _nominal_vector(arm: ArmInfo, structure: str = "exact") -> np.ndarray:
+        """The nominal model's parameter vector in the columns of ``structure``'s regressor."""
         nom = arm.nominal
         f = nom.friction
         a = [nom.a1, nom.a2, nom.a3, nom.a4]
-        for i in range(2):
-            a += [f.fv_plus[i], f.fv_minus[i], f.fc_plus[i], f.fc_minus[i]]
+        if structure == "exact":
+            for i in range(2):
+                a += [f.fv_plus[i], f.fv_minus[i], f.fc_plus[i], f.fc_minus[i]]
+        elif structure == "symmetric":
+            fv, fc = symmetric_coefficients(f)
+            for i in range(2):
+                a += [fv[i], fc[i]]
         return np.array(a, dtype=float)
 
     def box(self, arm: ArmInfo) -> tuple[np.ndarray, np.ndarray]:
-        """The projection box (a_low, a_high), (12,) each, from the nominal model and the rated payload."""
+        """The projection box (a_low, a_high), (p,) each, from the nominal model and the rated payload."""
         nom = arm.nominal
         loaded = nom.with_payload(arm.payload_rating)
         lo_f, hi_f = self.p["inertia_box"]
         b_nom = np.array([nom.a1, nom.a2, nom.a3, nom.a4])
         b_loaded = np.array([loaded.a1, loaded.a2, loaded.a3, loaded.a4])
-        f_nom = np.abs(self._nominal_vector(arm)[4:]) * self.p["friction_box"]
+        f_nom = np.abs(self._nominal_vector(arm, self.structure)[4:]) * self.p["friction_box"]
         lo = np.concatenate([lo_f * np.minimum(b_nom, b_loaded), -f_nom])
         hi = np.concatenate([hi_f * np.maximum(b_nom, b_loaded), f_nom])
         return lo, hi
@@ -208,7 +261,7 @@ class SlotineLi(ControllerBase):
         s2 = ed2 + lam2 * e2
         self._q2, self._s1, self._s2 = q2, s1, s2
         Y = self._Y
-        _fill_regressor(Y, q2, qd1, qd2, qdm1 - lam1 * e1, qdm2 - lam2 * e2, qddm1 - lam1 * ed1, qddm2 - lam2 * ed2)
+        self._fill(Y, q2, qd1, qd2, qdm1 - lam1 * e1, qdm2 - lam2 * e2, qddm1 - lam1 * ed1, qddm2 - lam2 * ed2)
         s = self._s
         s[0] = s1
         s[1] = s2

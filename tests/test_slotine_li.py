@@ -608,7 +608,7 @@ def test_telemetry_V_and_s_from_the_last_update():
     ({"inertia_box": [2.0, 1.0]}, "parameter 'inertia_box': expected two factors (low, high) with low <= high, got [2.0, 1.0]"),
     ({"inertia_box": [0.0, 1.0, 2.0]}, "parameter 'inertia_box': expected two factors (low, high) with low <= high, got [0.0, 1.0, 2.0]"),
     ({"a_low": [0.0] * 12, "projection": "none"}, "parameter 'a_low': bounds need projection = 'box' (it is 'none')"),
-    ({"a_high": [0.0] * 11}, f"parameter 'a_high': expected 12 numbers ({', '.join(PARAM_NAMES)}), got 11"),
+    ({"a_high": [0.0] * 11}, f"parameter 'a_high': expected 12 numbers for regressor = 'exact' ({', '.join(PARAM_NAMES)}), got 11"),
 ])
 def test_constructor_messages(params, want):
     with pytest.raises(ConfigError) as e:

@@ -40,7 +40,7 @@ JOINT_KEYS = {
     "torque_total_variation", "torque_rate_rms", "rms_torque_commanded", "max_torque_commanded",
     "recovery_time_s", "mean_error_deg_last_period", "rms_error_deg_transient", "settling_time_s",
     "rms_error_deg_loaded", "rms_torque_after_transient", "max_torque_after_transient", "max_torque_startup",
-    "max_torque_after_startup",
+    "max_torque_after_startup", "startup_settling_time_s", "switch_settling_time_max_s", "control_energy_transient",
 }
 RUN_KEYS = {"status", "message", "t_end", "diverged_at", "rows", "supervisor_duty", "t1", "t2"}
 
@@ -127,6 +127,8 @@ def test_constant_error_and_torque_every_key():
             "rms_error_deg_transient": abs(c[j]), "rms_error_deg_loaded": None,
             # 0.5 deg is within the 1 deg band from the start; 2 deg never settles
             "settling_time_s": 0.0 if abs(c[j]) <= 1.0 else None,
+            "startup_settling_time_s": 0.0 if abs(c[j]) <= 1.0 else None, "switch_settling_time_max_s": None,
+            "control_energy_transient": 1.0 * applied[j] ** 2,  # the 8 rows of t < 1 s, dt = 0.125
             "rms_torque_after_transient": abs(applied[j]), "max_torque_after_transient": abs(applied[j]),
             "max_torque_startup": abs(applied[j]), "max_torque_after_startup": abs(applied[j]),
         })

@@ -32,7 +32,17 @@ recovery_time_s                s          per payload switch: time after the swi
 mean_error_deg_last_period     deg        mean e over the last period (signed steady-state bias)
 rms_error_deg_transient        deg        sqrt(mean e^2) for t < transient window (the transient)
 settling_time_s                s          time from which |e| stays <= 1 deg to the end of the run;
-                                          null if it never does or the run did not finish
+                                          null if it never does or the run did not finish (with payload
+                                          switches this is the recovery from the last one)
+startup_settling_time_s        s          the start-up transient's own: time from which |e| stays
+                                          <= 1 deg until the first payload switch (the end of the run
+                                          without one); null if not by then or the run did not finish
+switch_settling_time_max_s     s          per payload switch, the time after it from which |e| stays
+                                          <= 1 deg until the next switch (the end); the worst of the
+                                          switches, inf if one never settles; null without a switch
+                                          or if the run did not finish
+control_energy_transient       N^2 m^2 s  integral of tau^2 dt for t < transient window (the effort
+                                          the transient error is bought with)
 rms_error_deg_loaded           deg        sqrt(mean e^2) over the last reference period of the last
                                           loaded payload segment that lasts at least two periods
                                           (one to settle, one to measure): the steady state while
@@ -105,6 +115,11 @@ JOINT_METRICS: dict[str, MetricInfo] = {
     "mean_error_deg_last_period": MetricInfo("deg", "signed", "zero", "mean e over the last reference period (bias)"),
     "rms_error_deg_transient": MetricInfo("deg", "nonneg", "lower", "RMS of e in the transient window"),
     "settling_time_s": MetricInfo("s", "nonneg", "lower", "time from which |e| stays within 1 deg (null: never)"),
+    "startup_settling_time_s": MetricInfo("s", "nonneg", "lower", "time from which |e| stays within 1 deg until the "
+                                          "first payload switch (null: not by then)"),
+    "switch_settling_time_max_s": MetricInfo("s", "nonneg", "lower", "worst time after a payload switch until |e| stays "
+                                             "within 1 deg to the next (inf: never; null: no switch)"),
+    "control_energy_transient": MetricInfo("N^2 m^2 s", "nonneg", "lower", "integral of tau^2 in the transient window"),
     "rms_error_deg_loaded": MetricInfo("deg", "nonneg", "lower", "RMS of e over a steady-state period with the payload on"),
     "rms_torque_after_transient": MetricInfo("N m", "nonneg", "lower", "RMS of the applied torque after the transient"),
     "max_torque_after_transient": MetricInfo("N m", "nonneg", "lower", "peak |applied torque| after the transient"),
@@ -180,6 +195,32 @@ def settling_time(t: np.ndarray, err_deg: np.ndarray, band: float = SETTLE_BAND_
     return float(t[outside[-1] + 1])
 
 
+def settling_within(t: np.ndarray, err_deg: np.ndarray, start: float, end: float,
+                    band: float = SETTLE_BAND_DEG) -> float | None:
+    """On the rows start <= t < end: seconds after ``start`` from which |e| stays within ``band`` deg to the
+    last of those rows (0: within from the first; None: outside on the last row, or no rows)."""
+    rows = np.flatnonzero((t >= start) & (t < end))
+    if rows.size == 0:
+        return None
+    outside = np.flatnonzero(np.abs(err_deg[rows]) > band)
+    if outside.size == 0:
+        return 0.0
+    if outside[-1] == rows.size - 1:
+        return None
+    return float(t[rows[outside[-1] + 1]] - start)
+
+
+def worst_switch_settling(t: np.ndarray, err_deg: np.ndarray, switch_times: list[float], end: float,
+                          band: float = SETTLE_BAND_DEG) -> float | None:
+    """The largest :func:`settling_within` over the switches' segments (inf if one never settles); None
+    without a switch."""
+    if not switch_times:
+        return None
+    bounds = [*switch_times[1:], end]
+    times = [settling_within(t, err_deg, ts, b, band) for ts, b in zip(switch_times, bounds)]
+    return math.inf if any(x is None for x in times) else max(times)  # type: ignore[type-var]
+
+
 def compute_metrics(result: SimResult, scenario: Scenario, transient_s: float = TRANSIENT_S) -> dict[str, Any]:
     """All metrics of one run as a JSON-ready dict (see the module docstring)."""
     dt = float(scenario.control_dt)
@@ -196,6 +237,7 @@ def compute_metrics(result: SimResult, scenario: Scenario, transient_s: float = 
     complete = result.status == "ok"
     after = t >= transient_s
     switches = [float(ts) for ts, _ in scenario.payload.schedule if ts > 0.0 and ts < t_stop]
+    first_switch = switches[0] if switches else t_stop
     startup = t < STARTUP_S
     window_loaded = loaded_window(scenario, t_stop) if complete else None
     loaded = ((t >= window_loaded[0] - 1e-9) & (t < window_loaded[1] - 1e-9)) if window_loaded else None
@@ -229,6 +271,9 @@ def compute_metrics(result: SimResult, scenario: Scenario, transient_s: float = 
             "mean_error_deg_last_period": float(np.mean(edj[last])) if complete and np.any(last) else math.nan,
             "rms_error_deg_transient": _rms(edj[~after]),
             "settling_time_s": settling_time(t, edj) if complete else None,
+            "startup_settling_time_s": settling_within(t, edj, 0.0, first_switch) if complete else None,
+            "switch_settling_time_max_s": worst_switch_settling(t, edj, switches, t_stop) if complete else None,
+            "control_energy_transient": float(np.sum(tj[~after] * tj[~after]) * dt),
             "rms_error_deg_loaded": _rms(edj[loaded]) if loaded is not None and np.any(loaded) else math.nan,
             "rms_torque_after_transient": _rms(tj[after]),
             "max_torque_after_transient": _max_abs(tj[after]),

@@ -446,7 +446,7 @@ def test_reproduce_shows_progress_and_ends_with_replay_and_the_report(tmp_path, 
     assert main(["reproduce", "--out", str(out), "--set", "duration=0.1", "--workers", "2"]) == 0
     total = len(reproduce.plan({"duration": 0.1}))
     assert total == sum(len(VARIANTS) if e.where == "variants" else 1 for e in ENTRIES) + sum(
-        len(reproduce.PAYLOAD_MEMBERS) for e in ENTRIES if e.payload_members)
+        len(reproduce.PAYLOAD_MEMBERS) for e in ENTRIES if e.payload_members) + (2 if reproduce.realistic_source() else 0)
     assert len(written[0]) == total and len(list((out / "runs").iterdir())) == total
     frame = last_frame(tty.getvalue())
     assert frame.startswith(f"reproduce {total}/{total} |") and "runs/s" in frame

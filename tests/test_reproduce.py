@@ -14,15 +14,48 @@ import pytest
 
 from tt3000.runner.cli.app import main
 from tt3000.runner.results.timeseries import read_timeseries
-from tt3000.runner.studies.reproduce import ENTRIES, PAYLOAD_MEMBERS, VARIANTS, plan
+from tt3000.runner.studies import reproduce as R
+from tt3000.runner.studies.reproduce import ENTRIES, PAYLOAD_MEMBERS, REALISTIC, VARIANTS, plan
 
 DURATION = 1.0
+SCENARIOS = Path(R.__file__).resolve().parents[1] / "scenarios"
+
+
+def write_standin(folder: Path, name: str) -> Path:
+    """A stand-in for a suite-2.0 member this branch does not have: a suite-1.0 mismatch member renamed."""
+    text = (SCENARIOS / "suite-mismatch-armature-plus30.toml").read_text()
+    text = re.sub(r'^name = ".*"$', f'name = "{name}"', text, count=1, flags=re.M)
+    path = folder / f"{name}.toml"
+    path.write_text(text)
+    return path
 
 
 @pytest.fixture(scope="module")
-def reproduced(tmp_path_factory):
+def standin(tmp_path_factory):
+    """The realistic plant and the unmodelled group as local stand-in files (until suite 2.0 is merged)."""
+    folder = tmp_path_factory.mktemp("standin")
+    realistic = write_standin(folder, REALISTIC)
+    other = write_standin(folder, "suite-unmodelled-standin")
+    mp = pytest.MonkeyPatch()
+    mp.setattr(R, "realistic_source", lambda: str(realistic))
+    mp.setattr(R, "unmodelled_members", lambda: [(REALISTIC, str(realistic)), ("suite-unmodelled-standin", str(other))])
+    yield folder
+    mp.undo()
+
+
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory, standin):
     out = tmp_path_factory.mktemp("repro") / "out"
     code = main(["reproduce", "--out", str(out), "--set", f"duration={DURATION}", "--workers", "2", "--no-progress"])
+    assert code == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def reproduced_full(tmp_path_factory, standin):
+    out = tmp_path_factory.mktemp("repro-full") / "out"
+    code = main(["reproduce", "--out", str(out), "--set", "duration=0.5", "--full", "--long-cycles", "1",
+                 "--workers", "2", "--no-progress"])
     assert code == 0
     return out
 
@@ -72,7 +105,16 @@ def test_every_run_has_its_outputs(reproduced):
         assert {p.name for p in d.iterdir()} == {"run.json", "config.json", "timeseries.parquet", "metrics.json"}, d  # no second recording
         assert json.loads((d / "config.json").read_text())["scenario"]["duration"] == DURATION
     main = [e for e in ENTRIES if e.where == "variants"]
-    assert len(plan()) == len(main) * len(VARIANTS) + (len(ENTRIES) - len(main)) + 2 * len(PAYLOAD_MEMBERS)
+    payload = [e for e in ENTRIES if e.payload_members]
+    assert len(plan()) == len(main) * len(VARIANTS) + (len(ENTRIES) - len(main)) + len(payload) * len(PAYLOAD_MEMBERS) + 2
+    # the conditions add labels and variants, they rename nothing
+    ids = {s.run_id for s in plan()}
+    assert {"iafc__paper", "slotine_li__paper", "slotine_li-rigid__paper", f"iafc__{REALISTIC}",
+            f"slotine_li__{REALISTIC}", "slotine_li-rigid__suite-payload-2kg"} <= ids
+    rigid = json.loads((reproduced / "runs" / "slotine_li-rigid__paper" / "config.json").read_text())
+    assert rigid["controller"]["params"]["regressor"] == "rigid"
+    realistic = json.loads((reproduced / "runs" / f"iafc__{REALISTIC}" / "metrics.json").read_text())
+    assert realistic["scenario"] == REALISTIC
 
 
 def test_recording_holds_every_run_with_the_csv_values_and_a_blueprint(reproduced):
@@ -108,13 +150,16 @@ def test_rerun_verifies_the_recording(reproduced):
     assert r.returncode == 0, r.stderr
 
 
-def test_report_numbers_are_the_runs_metrics(reproduced):
+@pytest.mark.parametrize("which", ["reproduced", "reproduced_full"])
+def test_report_numbers_are_the_runs_metrics(which, request):
     """Every cell of the metrics tables is the run's metrics.json, at the precision printed."""
+    reproduced = request.getfixturevalue(which)
+    specs = plan() if which == "reproduced" else plan({"duration": 0.5}, full=True, cycles=1)
     report = (reproduced / "report.md").read_text()
     keys = ["rms_error_deg_after_transient", "rms_error_deg_last_period", "rms_error_deg_loaded", "rms_torque",
             "max_torque_startup", "max_torque_after_transient"]
     checked = 0
-    for scenario in [*VARIANTS, *PAYLOAD_MEMBERS]:
+    for scenario in dict.fromkeys(s.run_id.partition("__")[2] for s in specs):
         section = report.split(f"### {scenario}:")[1].split("###")[0].split("## ")[0]
         for line in section.splitlines():
             cells = [c.strip() for c in line.strip("|").split("|")]
@@ -131,54 +176,128 @@ def test_report_numbers_are_the_runs_metrics(reproduced):
                     assert (got == "n/a") if want is None else float(got) == pytest.approx(want, rel=6e-3, abs=6e-4), \
                         (cells[0], scenario, key)
             checked += 1
-    assert checked == len(plan())
+    assert checked == len(specs)
     for claim in ("transient", "steady-state", "control torque", "mass variation", "Theorem 1", "as printed",
                   "Figure 4.2", "erratum", "The rules of the verdicts", "The protocol"):
         assert claim in report
 
 
-def recompute_verdicts(runs_dir: Path) -> dict[str, str]:
-    """The claims' verdicts from the runs' metrics.json, by the rules report.md states (written here anew)."""
-    def metric(run: str, joint: str, key: str):
+def recompute_verdicts(runs_dir: Path, pair=("iafc", "slotine_li"), main="paper", variants=tuple(VARIANTS),
+                       members=PAYLOAD_MEMBERS, steady="") -> dict[str, str]:
+    """The claims' verdicts from the runs' metrics.json, by the rules report.md states (written here anew):
+    a 5 % tie band, a 20 % margin for "significantly", duplicate (scenario, joint) pairs once, runs ended by
+    a wall-clock limit never evidence."""
+    def load(run):
         path = runs_dir / run / "metrics.json"
-        m = json.loads(path.read_text()) if path.is_file() else None
-        if not m or m["status"] != "ok":
+        return json.loads(path.read_text()) if path.is_file() else None
+
+    def limited(m):
+        by = m.get("ended_by")
+        return (by is not None and by not in ("", "end", "duration", "completed", "finished", "diverged", "divergence")) \
+            or (m["status"] == "failed" and re.search(r"time limit|wall.?clock|watchdog|timed out|timeout",
+                                                      m.get("message") or "", re.I) is not None)
+
+    def metric(run: str, joint: str, key: str):
+        m = load(run)
+        if not m or m["status"] != "ok" or limited(m):
             return None
         v = m[joint][key]
-        return math.inf if v is None and key == "settling_time_s" else v
+        if v is None:
+            return math.inf if key in ("settling_time_s", "startup_settling_time_s") else None
+        return float(v)
 
-    def criterion(key, scenario="paper", significant=False):
-        vals = [(metric(f"iafc__{scenario}", j, key), metric(f"slotine_li__{scenario}", j, key)) for j in ("t1", "t2")]
+    def outcome(a, b, significant):
+        if significant:
+            return "win" if a <= 0.8 * b else "no"
+        if a == b or (math.isfinite(max(a, b)) and abs(a - b) <= 0.05 * max(a, b)):
+            return "tie"
+        return "win" if a < b else "loss"
+
+    def criterion(key, scenario=main, significant=False):
+        if key in ("rms_error_deg_last_period", "rms_error_deg_loaded"):
+            scenario += steady  # --full: the steady state from the long runs
+        vals = [(metric(f"{pair[0]}__{scenario}", j, key), metric(f"{pair[1]}__{scenario}", j, key)) for j in ("t1", "t2")]
         if any(a is None or b is None for a, b in vals):
             return "not measured"
-        good = [a <= 0.8 * b if significant else a < b for a, b in vals]
-        return "holds" if all(good) else "does not hold"
+        got = [outcome(a, b, significant) for a, b in vals]
+        if got == ["win", "win"]:
+            return "holds"
+        return "does not hold" if significant or "loss" in got else "tie"
 
     def claim(results):
         if "not measured" in results:
             return "not measured"
-        held = results.count("holds")
-        return "holds" if held == len(results) else ("does not hold" if held == 0 else "mixed")
+        for r in ("holds", "does not hold", "tie"):
+            if results.count(r) == len(results):
+                return r
+        return "mixed"
 
+    def evidence(scenario, joint):
+        return [(load(f"{p}__{scenario}") or {}).get("status") for p in pair], \
+            [sorted(((load(f"{p}__{scenario}") or {}).get(joint) or {}).items()) for p in pair]
+
+    def distinct(scenarios, joint):
+        seen, keep = [], []
+        for sc in scenarios:
+            ev = evidence(sc, joint)
+            if ev not in seen or ev[0] == [None, None]:
+                seen.append(ev)
+                keep.append(sc)
+        return keep
+
+    loaded = [sc for sc in (main, *members)
+              if all(sc + steady in distinct([x + steady for x in (main, *members)], j) for j in ("t1", "t2"))]
     out = {
-        "transient": claim([criterion("rms_error_deg_transient"), criterion("settling_time_s")]),
+        "transient": claim([criterion("rms_error_deg_transient"), criterion("startup_settling_time_s")]),
         "steady-state": claim([criterion("rms_error_deg_last_period", significant=True)]),
         "torque": claim([criterion("rms_torque_after_transient", significant=True),
                          criterion("max_torque_after_transient", significant=True)]),
-        "mass-variation": claim([criterion("rms_error_deg_loaded", s) for s in ("paper", *PAYLOAD_MEMBERS)]),
+        "mass-variation": claim([criterion("rms_error_deg_loaded", s) for s in loaded]
+                                + [criterion("switch_settling_time_max_s", s) for s in loaded]),
     }
-    counter, unmeasured = 0, 0
-    for s in [*VARIANTS, *PAYLOAD_MEMBERS]:
-        for j in ("t1", "t2"):
-            a, b = metric(f"iafc__{s}", j, "rms_error_deg_last_period"), metric(f"slotine_li__{s}", j, "rms_error_deg_last_period")
+    counter, ties, unmeasured = 0, 0, 0
+    for j in ("t1", "t2"):
+        for s in distinct([x + steady for x in (*variants, *members)], j):
+            a = metric(f"{pair[0]}__{s}", j, "rms_error_deg_last_period")
+            b = metric(f"{pair[1]}__{s}", j, "rms_error_deg_last_period")
+            a_run = load(f"{pair[0]}__{s}")
             if a is not None and b is not None:
-                counter += a >= b
-            elif a is None and b is not None:
+                r = outcome(a, b, False)
+                counter += r == "loss"
+                ties += r == "tie"
+            elif a is None and b is not None and a_run and not limited(a_run):
                 counter += 1
-            elif a is None:
+            else:
                 unmeasured += 1
-    out["theorem-1"] = "does not hold" if counter else ("not measured" if unmeasured else "holds")
+    out["theorem-1"] = ("does not hold" if counter else "not measured" if unmeasured else "tie" if ties else "holds")
     return out
+
+
+CONDITIONS = {"protocol": {}, "rigid": {"pair": ("iafc", "slotine_li-rigid")},
+              "realistic": {"main": REALISTIC, "variants": (REALISTIC,), "members": ()}}
+
+
+@pytest.mark.parametrize("which", ["reproduced", "reproduced_full"])
+def test_every_verdict_under_every_condition_follows_from_the_metrics(which, request):
+    out = request.getfixturevalue(which)
+    stored = json.loads((out / "verdicts.json").read_text())
+    steady = "-long" if which == "reproduced_full" else ""
+    assert stored["mode"] == ("full" if steady else "default")
+    report = (out / "report.md").read_text()
+    head = report.split("## The protocol")[0]
+    table = [ln for ln in head.splitlines() if ln.startswith("| ") and "**" in ln]
+    assert len(table) == 5
+    for i, (cond, kw) in enumerate(CONDITIONS.items()):
+        want = recompute_verdicts(out / "runs", steady=steady, **kw)
+        assert {c["key"]: c["verdict"] for c in stored[cond]} == want, cond
+        # the opening table, claim by condition
+        cells = [re.search(r"\*\*([^*]+)\*\*", ln.strip("|").split("|")[1 + i]).group(1) for ln in table]
+        assert cells == [want[k] for k in ("transient", "steady-state", "torque", "mass-variation", "theorem-1")], cond
+    if steady:
+        c = next(x for x in stored["protocol"] if x["key"] == "steady-state")
+        assert c["criteria"][0]["scenario"] == "paper-long"
+    readme = (out / "readme_section.md").read_text()
+    assert "\n".join(table) in readme and "What separates the causes" in readme
 
 
 def test_every_verdict_follows_from_the_metrics_by_the_stated_rules(reproduced):
@@ -186,7 +305,8 @@ def test_every_verdict_follows_from_the_metrics_by_the_stated_rules(reproduced):
     stored = json.loads((reproduced / "verdicts.json").read_text())
     assert {c["key"]: c["verdict"] for c in stored["protocol"]} == want
     table = (reproduced / "report.md").read_text().split("## Claims of the study")[1].split("\n## ")[0]
-    verdicts = [line.rsplit("|", 2)[1].strip().strip("*") for line in table.splitlines() if line.startswith("| ")][1:]
+    verdicts = [re.search(r"\*\*([^*]+)\*\*", line.rsplit("|", 2)[1]).group(1)
+                for line in table.splitlines() if line.startswith("| ") and "**" in line]  # the header has none
     assert verdicts == [want[k] for k in ("transient", "steady-state", "torque", "mass-variation", "theorem-1")]
 
 
@@ -359,3 +479,82 @@ def test_ctrl_c_keeps_the_finished_runs_and_removes_the_half_written_ones(tmp_pa
     assert left and all((d / "metrics.json").is_file() for d in left), [d.name for d in left]
     assert f"{len(left)} finished run(s) kept" in err
     assert not (out / "report.md").exists() and not (out / "verdicts.json").exists()
+
+
+def test_long_runs_repeat_the_pick_and_place_cycle(reproduced_full):
+    """A long run is the short one with its last 4-s cycle (pick at 6 s, place at 8.5 s on paper) repeated:
+    written out by hand for paper's schedule, and read back from a long run's config."""
+    from tt3000.runner.studies.reproduce import repeat_cycle
+
+    sched = [[0.0, 0.0], [2.0, 2.0], [4.5, 0.0], [6.0, 2.0], [8.5, 0.0]]
+    assert repeat_cycle(sched, 10.0, 18.0) == [*sched, [10.0, 2.0], [12.5, 0.0], [14.0, 2.0], [16.5, 0.0]]
+    assert repeat_cycle(sched, 10.0, 15.0) == [*sched, [10.0, 2.0], [12.5, 0.0], [14.0, 2.0]]
+    assert repeat_cycle([[0.0, 0.0]], 10.0, 38.0) == [[0.0, 0.0]]
+    cfg = json.loads((reproduced_full / "runs" / "iafc__paper-long" / "config.json").read_text())["scenario"]
+    assert cfg["duration"] == 4.5  # 0.5 s + one cycle of 4 s
+    short = json.loads((reproduced_full / "runs" / "iafc__paper" / "config.json").read_text())["scenario"]
+    assert {k: v for k, v in cfg.items() if k not in ("duration", "payload")} == \
+        {k: v for k, v in short.items() if k not in ("duration", "payload")}
+    # the first 0.5 s of the long run are the short run, bit for bit (same scenario up to its end)
+    a, b = read_timeseries(reproduced_full / "runs" / "iafc__paper-long"), read_timeseries(reproduced_full / "runs" / "iafc__paper")
+    n = b["t"].size
+    for k in ("q_t1", "q_t2", "tau_t1", "tau_t2"):
+        np.testing.assert_array_equal(a[k][:n], b[k])
+
+
+def test_the_rankings_hold_every_controller_with_gains_on_their_cases(reproduced_full):
+    from tt3000.runner.studies.reproduce import ranked_controllers
+
+    report = (reproduced_full / "report.md").read_text()
+    pays = report.split("## Where model-free adaptation pays")[1].split("\n## ")[0]
+    every = report.split("## Ranking of every controller")[1].split("\n## ")[0]
+    ranked = ranked_controllers()
+    assert set(ranked) >= {"iafc", "slotine_li", "computed_torque", "pd"}
+    for c in ranked:
+        assert f"| `{c}` |" in pays and f"| `{c}` |" in every, c
+        for case in (REALISTIC, "suite-unmodelled-standin", "paper", "suite-payload-2kg"):
+            assert (reproduced_full / "runs" / f"{c}__{case}" / "metrics.json").is_file(), (c, case)
+    # the leaderboard's mean rank of the last-period error, recomputed by hand on the unmodelled cases
+    cases = (REALISTIC, "suite-unmodelled-standin")
+    vals = {c: [json.loads((reproduced_full / "runs" / f"{c}__{case}" / "metrics.json").read_text())
+                for case in cases] for c in ranked}
+    for j in ("t1", "t2"):
+        ranks = {c: 0.0 for c in ranked}
+        for k in range(len(cases)):
+            col = {c: (vals[c][k][j]["rms_error_deg_last_period"] if vals[c][k]["status"] == "ok" else math.inf)
+                   for c in ranked}
+            for c in ranked:
+                ranks[c] += (1 + sum(col[o] < col[c] for o in ranked) + (sum(col[o] == col[c] for o in ranked) - 1) / 2) / len(cases)
+        table = pays.split(f"### {j}")[1]
+        row = next(ln for ln in table.splitlines() if ln.startswith("| mean rank"))
+        got = [float(x) for x in row.strip("|").split("|")[1:]]
+        header = next(ln for ln in table.splitlines() if ln.startswith("| case"))
+        order = [h.strip().strip("`") for h in header.strip("|").split("|")[1:]]
+        assert got == pytest.approx([ranks[c] for c in order], abs=6e-3), j
+
+
+def test_a_run_ended_by_a_wall_clock_limit_is_run_again(tmp_path):
+    """rerun_limit_ended: only the limited runs go to the executor again, their directories removed first."""
+    from tt3000.runner.studies.reproduce import rerun_limit_ended
+
+    class Backend:
+        def __init__(self):
+            self.seen = []
+
+        def results(self, tasks, root):
+            for t in tasks:
+                self.seen.append(t["run_id"])
+                assert not (tmp_path / t["run_id"]).exists()
+                yield {"run_id": t["run_id"], "status": "ok", "metrics": {"status": "ok"}, "files": None}
+
+    tasks = [{"run_id": r} for r in ("a", "b", "c")]
+    outcomes = [{"run_id": "a", "metrics": {"status": "ok"}},
+                {"run_id": "b", "metrics": {"status": "failed", "message": "wall-clock limit of 60 s reached"}},
+                {"run_id": "c", "metrics": {"status": "ok", "ended_by": "time_limit"}}]
+    for r in ("b", "c"):
+        (tmp_path / r).mkdir()
+        (tmp_path / r / "metrics.json").write_text("{}")
+    backend = Backend()
+    got = rerun_limit_ended(tasks, outcomes, tmp_path, backend)
+    assert backend.seen == ["b", "c"]
+    assert [o.get("rerun", False) for o in got] == [False, True, True] and got[0] is outcomes[0]

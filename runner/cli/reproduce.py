@@ -21,9 +21,13 @@ def register(sub: Any) -> None:
                     "the causes and one with the drives limited; IAFC and Slotine-Li also on the suite's payload\n"
                     "members; the study's IAFC as printed and the hand-picked gains apart.  Writes, in --out:\n"
                     "report.md (every claim of the study with a verdict by written rules), verdicts.json,\n"
-                    "reproduce.rrd (every run in one recording), figures/ (PNG and PDF) and runs/.  Exit 1 when a\n"
-                    "run failed (a diverging run is a result).",
+                    "reproduce.rrd (every run in one recording), figures/ (PNG and PDF) and runs/.  The claims are\n"
+                    "read under three conditions: the simulator's exact structure, Slotine-Li with the textbook\n"
+                    "rigid-body regressor, and the realistic plant (suite member suite-unmodelled-realistic).\n"
+                    "--full adds long runs (the pick-and-place cycle repeated) for the steady state, and ranks every\n"
+                    "controller with gains.  Exit 1 when a run failed (a diverging run is a result).",
         epilog=examples("tt3000 reproduce                                   # into runs/reproduce-<timestamp>",
+                        "tt3000 reproduce --full --out runs/full                 # the verdicts of the README",
                         "tt3000 reproduce --params-file tuned/iafc.toml --params-file tuned/slotine_li.toml --out runs/tuned"),
         **raw())
     completes(p.add_argument("--out", help="output directory (default runs/reproduce-<timestamp>)"), "dir")
@@ -33,6 +37,11 @@ def register(sub: Any) -> None:
                              help="tuned-gains file from tt3000 tune for one of the controllers, in place of its protocol gains (runner/gains); repeatable"), "toml")
     p.add_argument("-q", "--quiet", "--no-progress", dest="quiet", action="store_true",
                    help="no progress display (it is drawn only on a terminal anyway); --no-progress is the old name")
+    p.add_argument("--full", action="store_true",
+                   help="also the long runs the steady state is judged on and the rankings of every controller "
+                        "(several times the default's time and size)")
+    p.add_argument("--long-cycles", type=int, default=None, metavar="N",
+                   help="with --full: pick-and-place cycles (4 s each) a long run adds after the scenario's end (default 7)")
     p.add_argument("--per-run-recordings", action="store_true",
                    help="also write each run's own recording.rrd (reproduce.rrd holds every run anyway)")
     p.set_defaults(func=cmd_reproduce)
@@ -50,13 +59,22 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     gains = reproduce.check_inputs(overrides, args.params_file)
     if args.workers < 1:
         raise InputError(f"--workers {args.workers}: expected an integer >= 1")
+    if args.long_cycles is not None and not args.full:
+        raise InputError("--long-cycles: only with --full (the default mode has no long runs)")
+    cycles = reproduce.LONG_CYCLES if args.long_cycles is None else args.long_cycles
+    if cycles < 1:
+        raise InputError(f"--long-cycles {cycles}: expected an integer >= 1")
     out = prepare_out_dir(args.out if args.out is not None else Path("runs") / f"reproduce-{time.strftime('%Y%m%d-%H%M%S')}",
                           fresh=True, what="files")
+    if reproduce.realistic_source() is None:
+        print(f"tt3000: warning: no suite member '{reproduce.REALISTIC}' here (it comes with suite 2.0): the realistic "
+              "plant's condition is not measured", file=sys.stderr)
     executor = make_executor("local", args.workers)
-    bar = Progress(len(reproduce.plan(overrides, gains)), "reproduce", enabled=not args.quiet)
+    bar = Progress(len(reproduce.plan(overrides, gains, full=args.full, cycles=cycles)), "reproduce",
+                   enabled=not args.quiet)
     try:
         specs, outcomes, elapsed = reproduce.run(out, overrides, gains, executor, bar.update,
-                                                  record=args.per_run_recordings)
+                                                  record=args.per_run_recordings, full=args.full, cycles=cycles)
     except KeyboardInterrupt:
         executor.abort()
         bar.close()
@@ -67,7 +85,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         return 130
     executor.close()
     bar.close()
-    summary = reproduce.write_products(out, specs, outcomes, overrides, elapsed, gains)
+    summary = reproduce.write_products(out, specs, outcomes, overrides, elapsed, gains, args.full, cycles)
     print(summary)
     print(f"outputs in {out}: report.md, verdicts.json, reproduce.rrd, figures/, runs/")
     print_next(f"tt3000 replay {arg(out / 'reproduce.rrd')} --web    # every run in a browser (no --web: the desktop viewer)",

@@ -4,14 +4,19 @@ Runs IAFC, Slotine-Li and the baselines, each with the gains of the tuning proto
 tuned on suite members the verdicts are never read from), on ``paper`` and on variants that
 separate the causes, IAFC and Slotine-Li also on the suite's payload members, and on ``paper``
 the study's IAFC as printed, hand-picked gains and other configurations.  The claims are judged by
-tt3000.runner.studies.verdicts.  Writes, in DIR: ``report.md``, ``verdicts.json``, ``reproduce.rrd``,
-``figures/`` and ``runs/<label>__<scenario>/`` (what ``tt3000 run`` writes).
+tt3000.runner.studies.verdicts under three conditions (:data:`CONDITIONS`): the simulator's exact
+structure, Slotine-Li with the textbook rigid-body regressor, and the realistic plant.  ``full``
+adds the long runs the steady state is judged on (the pick-and-place cycle repeated) and the
+ranking of every controller with gains.  Writes, in DIR: ``report.md``, ``verdicts.json``,
+``reproduce.rrd``, ``figures/`` and ``runs/<label>__<scenario>/`` (what ``tt3000 run`` writes).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
+import re
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -21,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from tt3000.models import JOINTS
 from tt3000.runner.config.errors import InputError
 from tt3000.runner.config.files import write_json
 from tt3000.runner.config.params import read_params_file
@@ -51,6 +57,17 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
 #: The suite's payload members, on which the mass-variation claim is also judged (suite-payload-1kg is in
 #: the protocol's training set, so no verdict is read from it).
 PAYLOAD_MEMBERS = ("suite-payload-500g", "suite-payload-2kg", "suite-payload-2kg-offset")
+#: The realistic plant's suite member (suite 2.0): the third condition's scenario.
+REALISTIC = "suite-unmodelled-realistic"
+#: The suite group of effects no controller's model has (members suite-unmodelled-*).
+UNMODELLED_PREFIX = "suite-unmodelled-"
+#: The pick-and-place cycle of paper's schedule (pick at 2 s, place at 4.5 s, every 4 s) and the cycles a
+#: long run adds after the scenario's duration (reproduce --full): 10 s + 7 x 4 s = 38 s on paper, the last
+#: period at the same phase of the cycle as the 10-s run's.
+CYCLE_S = 4.0
+LONG_CYCLES = 7
+#: Suffix of the long runs' variant (``iafc__paper-long``).
+LONG = "-long"
 
 
 @dataclass(frozen=True)
@@ -64,6 +81,7 @@ class Entry:
     gains: str = "protocol"  # "protocol": the tuned gains of runner/gains; "hand": the controller's own defaults
     where: str = "variants"  # "variants": every variant; "paper": paper only
     payload_members: bool = False
+    in_recording: bool = True  # its runs in reproduce.rrd (the conditions' extra runs are not: size)
 
 
 ENTRIES = (
@@ -84,9 +102,26 @@ ENTRIES = (
           "IAFC, the printed gains without a supervisor", gains="hand", where="paper"),
     Entry("computed_torque-min_eig", "computed_torque", {"min_eig": 0.03},
           "computed torque (protocol gains), M_hat eigenvalues >= 0.03", where="paper"),
+    Entry("slotine_li-rigid", "slotine_li", {"regressor": "rigid"},
+          "Slotine-Li (protocol gains), the textbook rigid-body regressor (no friction columns)",
+          payload_members=True, in_recording=False),
 )
 PAIR = ("iafc", "slotine_li")
 HAND_PAIR = ("iafc-hand", "slotine_li-hand")
+RIGID_PAIR = ("iafc", "slotine_li-rigid")
+#: The conditions the claims are read under: key -> (title, the pair compared, what it is).
+CONDITIONS: dict[str, tuple[str, tuple[str, str], str]] = {
+    "protocol": ("exact structure", PAIR,
+                 "the simulator's exact structure: Slotine-Li's 12-column regressor holds the plant's rigid body and "
+                 "its asymmetric viscous and Coulomb friction, so the plant has an exact parameter vector; on `paper` "
+                 "the disturbance 100 sin(2 pi t) is in that regressor's span too (in phase with the desired velocity)"),
+    "rigid": ("textbook regressor", RIGID_PAIR,
+              "Slotine-Li with the textbook rigid-body regressor (b1..b4, no friction columns: `regressor = "
+              "\"rigid\"`), runs `slotine_li-rigid__*`; IAFC unchanged"),
+    "realistic": ("realistic plant", PAIR,
+                  f"the realistic plant: suite member `{REALISTIC}` (effects outside every controller's model), "
+                  "the claims read from it alone"),
+}
 
 
 @dataclass(frozen=True)
@@ -101,6 +136,7 @@ class RunSpec:
     label: str = ""
     record: bool = False
     in_recording: bool = True
+    keep: bool = True  # the SimResult kept in memory (figures, recording); the long and ranking runs are read from files
 
     def task(self) -> dict[str, Any]:
         """The executor task of this run (its arrays kept for the figures and the recording)."""
@@ -108,7 +144,7 @@ class RunSpec:
         identity = {"label": self.label, "controller": self.controller, "params": self.params, "scenario": sc.data}
         return {"run_id": self.run_id, "identity": identity, "controller": self.controller, "params": self.params,
                 "scenario": sc.data, "scenario_source": sc.source, "scenario_name": sc.name, "label": self.label,
-                "record": self.record, "keep_result": True}
+                "record": self.record, "keep_result": self.keep}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -134,7 +170,7 @@ def protocol_gains(params_files: list[str] | None = None) -> dict[str, Gains]:
     import tomllib
 
     out: dict[str, Gains] = {}
-    controllers = sorted({e.controller for e in ENTRIES})
+    controllers = sorted({e.controller for e in ENTRIES} | set(ranked_controllers()))
     for c in controllers:
         path = gains_dir() / f"{c}.toml"
         if path.is_file():
@@ -156,6 +192,52 @@ def protocol_gains(params_files: list[str] | None = None) -> dict[str, Gains]:
         raw_meta["held_out_diverged"] = _held_out_diverged(Path(f).with_suffix(".tune.json"))
         out[ctrl] = Gains(dict(params), str(f), raw_meta)
     return out
+
+
+def ranked_controllers() -> list[str]:
+    """Every registered controller with a gains file in runner/gains (the rankings' entries), by name."""
+    out = []
+    for path in sorted(gains_dir().glob("*.toml")):
+        try:
+            resolve(path.stem)
+        except InputError:
+            continue
+        out.append(path.stem)
+    return out
+
+
+def unmodelled_members() -> list[tuple[str, str]]:
+    """(name, scenario source) of the suite's unmodelled group (members suite-unmodelled-*)."""
+    from tt3000.runner.config.scenario import builtin_names
+
+    return [(n, n) for n in builtin_names() if n.startswith(UNMODELLED_PREFIX)]
+
+
+def realistic_source() -> str | None:
+    """The realistic plant's scenario (its source), or None when this installation has no such member."""
+    from tt3000.runner.config.scenario import builtin_names
+
+    return REALISTIC if REALISTIC in builtin_names() else None
+
+
+def repeat_cycle(schedule: Any, duration: float, long_duration: float) -> list[list[float]]:
+    """The payload schedule of a long run: the events of the last cycle before ``duration`` (t in
+    [duration - CYCLE_S, duration)) repeated every CYCLE_S s up to ``long_duration``."""
+    events = [[float(t), float(m)] for t, m in schedule]
+    cycle = [e for e in events if duration - CYCLE_S - 1e-9 <= e[0] < duration - 1e-9 and e[0] > 0.0]
+    k = 1
+    while cycle and duration + (k - 1) * CYCLE_S < long_duration:
+        events += [[t + k * CYCLE_S, m] for t, m in cycle if t + k * CYCLE_S < long_duration]
+        k += 1
+    return events
+
+
+def long_overrides(scenario: str, overrides: Mapping[str, Any], cycles: int = LONG_CYCLES) -> dict[str, Any]:
+    """Overrides of the long run of a scenario (with its overrides): duration + cycles x CYCLE_S, the cycle repeated."""
+    sc = load_scenario(scenario, dict(overrides))
+    long_duration = sc.duration + cycles * CYCLE_S
+    return {**overrides, "duration": long_duration,
+            "payload.schedule": repeat_cycle(sc.payload.schedule, sc.duration, long_duration)}
 
 
 def _held_out_diverged(report: Path) -> dict[str, list[str]] | None:
@@ -180,11 +262,17 @@ def trained_on_verdicts(meta: Mapping[str, Any]) -> list[str]:
 
 
 def plan(overrides: Mapping[str, Any] | None = None, gains: Mapping[str, Gains] | None = None,
-         record: bool = False) -> list[RunSpec]:
+         record: bool = False, full: bool = False, cycles: int = LONG_CYCLES,
+         realistic: str | None | bool = True, unmodelled: list[tuple[str, str]] | None = None) -> list[RunSpec]:
     """Every run of the reproduction, in report order.  ``gains``: each controller's protocol gains (default:
-    the shipped ones); ``record``: each run also writes its own recording.rrd (reproduce.rrd has every run)."""
+    the shipped ones); ``record``: each run also writes its own recording.rrd (reproduce.rrd has every run).
+    ``full``: also the long runs (``<label>__<scenario>-long``, ``cycles`` cycles more) and the rankings' runs.
+    ``realistic``: the realistic plant's scenario source (True: the suite member if present; None: none).
+    ``unmodelled``: the unmodelled group's (name, source) pairs (default: the suite's)."""
     gains = protocol_gains() if gains is None else gains
     overrides = dict(overrides or {})
+    if realistic is True:
+        realistic = realistic_source()
     specs = []
 
     def params_of(e: Entry) -> dict[str, Any]:
@@ -195,13 +283,68 @@ def plan(overrides: Mapping[str, Any] | None = None, gains: Mapping[str, Gains] 
         for e in ENTRIES:
             if e.where == "variants" or variant == "paper":
                 specs.append(RunSpec(f"{e.key}__{variant}", e.controller, params_of(e), "paper",
-                                     {**var_over, **overrides}, f"{e.label} [{variant}]", record))
+                                     {**var_over, **overrides}, f"{e.label} [{variant}]", record, e.in_recording))
     for member in PAYLOAD_MEMBERS:
         for e in ENTRIES:
             if e.payload_members:
                 specs.append(RunSpec(f"{e.key}__{member}", e.controller, params_of(e), member, overrides,
                                      f"{e.label} [{member}]", record, in_recording=False))
+    pair_entries = [e for e in ENTRIES if e.key in {*PAIR, *RIGID_PAIR}]
+    if realistic:
+        for e in ENTRIES:
+            if e.key in PAIR:
+                specs.append(RunSpec(f"{e.key}__{REALISTIC}", e.controller, params_of(e), str(realistic), overrides,
+                                     f"{e.label} [{REALISTIC}]", record, in_recording=False))
+    if not full:
+        return specs
+    steady = [(v, "paper", {**o, **overrides}) for v, (_d, o) in VARIANTS.items()]
+    steady += [(m, m, overrides) for m in PAYLOAD_MEMBERS]
+    for name, source, over in steady:
+        for e in pair_entries:
+            specs.append(RunSpec(f"{e.key}__{name}{LONG}", e.controller, params_of(e), source,
+                                 long_overrides(source, over, cycles), f"{e.label} [{name}, long]", record,
+                                 in_recording=False, keep=False))
+    if realistic:
+        for e in ENTRIES:
+            if e.key in PAIR:
+                specs.append(RunSpec(f"{e.key}__{REALISTIC}{LONG}", e.controller, params_of(e), str(realistic),
+                                     long_overrides(str(realistic), overrides, cycles),
+                                     f"{e.label} [{REALISTIC}, long]", record, in_recording=False, keep=False))
+    have = {s.run_id for s in specs}
+    for ctrl in ranked_controllers():
+        params = dict(gains[ctrl].params) if ctrl in gains else {}
+        for case, source, over in ranking_cases(overrides, realistic, unmodelled):
+            rid = f"{ctrl}__{case}"
+            if rid not in have:
+                specs.append(RunSpec(rid, ctrl, params, source, over, f"{ctrl} (protocol gains) [{case}]", record,
+                                     in_recording=False, keep=False))
+                have.add(rid)
     return specs
+
+
+def ranking_cases(overrides: Mapping[str, Any], realistic: str | None | bool = True,
+                  unmodelled: list[tuple[str, str]] | None = None) -> list[tuple[str, str, dict[str, Any]]]:
+    """(case, scenario source, overrides) of the rankings: the variants, the payload members, the realistic
+    plant and the unmodelled group (the realistic plant is one of them when it is a member)."""
+    overrides = dict(overrides)
+    if realistic is True:
+        realistic = realistic_source()
+    out = [(v, "paper", {**o, **overrides}) for v, (_d, o) in VARIANTS.items()]
+    out += [(m, m, overrides) for m in PAYLOAD_MEMBERS]
+    members = unmodelled_members() if unmodelled is None else unmodelled
+    if realistic and REALISTIC not in {n for n, _ in members}:
+        out.append((REALISTIC, str(realistic), overrides))
+    out += [(n, src, overrides) for n, src in members]
+    return out
+
+
+def case_group(case: str) -> str:
+    """The ranking's criterion (suite group) of a case."""
+    if case in VARIANTS:
+        return "study"
+    if case in PAYLOAD_MEMBERS:
+        return "payload"
+    return "unmodelled"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -214,6 +357,8 @@ def check_inputs(overrides: Mapping[str, Any], params_files: list[str] | None) -
         load_scenario("paper", {**v_over[1], **overrides})
     for member in PAYLOAD_MEMBERS:
         load_scenario(member, dict(overrides))
+    for _case, source, over in ranking_cases(overrides):
+        load_scenario(source, over)
     for e in ENTRIES:
         try:
             resolve(e.controller)
@@ -223,12 +368,34 @@ def check_inputs(overrides: Mapping[str, Any], params_files: list[str] | None) -
 
 
 def run(out: Path, overrides: Mapping[str, Any], gains: Mapping[str, Gains], executor: Backend,
-        on_result: Any = None, record: bool = False) -> tuple[list[RunSpec], list[dict[str, Any]], float]:
-    """Every run of the reproduction into ``out/runs``; (specs, outcomes in plan order, wall time s)."""
-    specs = plan(overrides, gains, record)
+        on_result: Any = None, record: bool = False, full: bool = False,
+        cycles: int = LONG_CYCLES) -> tuple[list[RunSpec], list[dict[str, Any]], float]:
+    """Every run of the reproduction into ``out/runs``; (specs, outcomes in plan order, wall time s).
+    A run a wall-clock limit ended is no evidence (rule 4): it is run once more (outcome["rerun"] True)."""
+    specs = plan(overrides, gains, record, full=full, cycles=cycles)
     t0 = time.perf_counter()
-    outcomes = run_tasks([s.task() for s in specs], out / "runs", executor, on_result)
+    tasks = [s.task() for s in specs]
+    outcomes = run_tasks(tasks, out / "runs", executor, on_result)
+    outcomes = rerun_limit_ended(tasks, outcomes, out / "runs", executor, on_result)
     return specs, outcomes, time.perf_counter() - t0
+
+
+def rerun_limit_ended(tasks: list[dict[str, Any]], outcomes: list[dict[str, Any]], runs: Path, executor: Backend,
+                      on_result: Any = None) -> list[dict[str, Any]]:
+    """The outcomes with every run a wall-clock limit ended (verdicts.ended_by_limit) run once more, its
+    directory removed first; a rerun outcome carries ``rerun`` True."""
+    import shutil
+
+    limited = [i for i, o in enumerate(outcomes) if V.ended_by_limit(o.get("metrics"))]
+    if not limited:
+        return outcomes
+    for i in limited:
+        shutil.rmtree(runs / tasks[i]["run_id"], ignore_errors=True)
+    again = run_tasks([tasks[i] for i in limited], runs, executor, on_result)
+    outcomes = list(outcomes)
+    for i, o in zip(limited, again):
+        outcomes[i] = {**o, "rerun": True}
+    return outcomes
 
 
 def discard_unfinished(runs: Path) -> tuple[int, int]:
@@ -253,7 +420,8 @@ def discard_unfinished(runs: Path) -> tuple[int, int]:
 
 
 def write_products(out: Path, specs: list[RunSpec], outcomes: list[dict[str, Any]], overrides: Mapping[str, Any],
-                   elapsed: float, gains: Mapping[str, Gains] | None = None) -> str:
+                   elapsed: float, gains: Mapping[str, Gains] | None = None, full: bool = False,
+                   cycles: int = LONG_CYCLES) -> str:
     """reproduce.rrd, figures, report.md and verdicts.json from finished runs; returns the console summary."""
     from tt3000.runner.execute.experiment import geometry
     from tt3000.runner.sim.plant import Plant
@@ -266,17 +434,26 @@ def write_products(out: Path, specs: list[RunSpec], outcomes: list[dict[str, Any
     figures_note = (f"figures/ (each a 300 dpi PNG and a PDF): {', '.join(names)}" if names else
                     "figures/ not written: matplotlib is missing; install it with `pip install 'tt3000-bench[plots]'`")
     metrics = {rid: r.get("metrics") for rid, r in results.items()}
-    judged = judge_all(metrics)
-    write_json(out / "verdicts.json", verdicts_json(judged))
-    report = build_report(specs, results, overrides, elapsed, figures_note, gains, judged)
+    judged = judge_all(metrics, full)
+    write_json(out / "verdicts.json", {"mode": "full" if full else "default", **verdicts_json(judged)})
+    report, readme = build_report(specs, results, overrides, elapsed, figures_note, gains, judged, full, out / "runs",
+                                  cycles)
     (out / "report.md").write_text(report, encoding="utf-8")
+    (out / "readme_section.md").write_text(readme, encoding="utf-8")
     return verdict_summary(specs, results, judged)
 
 
-def judge_all(metrics: Mapping[str, Any]) -> dict[str, list[V.Claim]]:
-    """The claims judged for the protocol pair and, on paper, for the hand-picked pair."""
+def judge_all(metrics: Mapping[str, Any], full: bool = False) -> dict[str, list[V.Claim]]:
+    """The claims judged under each condition (:data:`CONDITIONS`) and, on paper, for the hand-picked pair.
+    ``full``: the steady-state criteria read the long runs (``<pair>__<scenario>-long``)."""
+    suffix = LONG if full else ""
     return {
-        "protocol": V.claims(metrics, variants=list(VARIANTS), payload_members=PAYLOAD_MEMBERS, pair=PAIR),
+        "protocol": V.claims(metrics, variants=list(VARIANTS), payload_members=PAYLOAD_MEMBERS, pair=PAIR,
+                             steady_suffix=suffix),
+        "rigid": V.claims(metrics, variants=list(VARIANTS), payload_members=PAYLOAD_MEMBERS, pair=RIGID_PAIR,
+                          steady_suffix=suffix),
+        "realistic": V.claims(metrics, variants=[REALISTIC], payload_members=(), pair=PAIR, main=REALISTIC,
+                              steady_suffix=suffix),
         "hand": V.claims(metrics, variants=["paper"], payload_members=(), pair=HAND_PAIR),
     }
 
@@ -286,9 +463,10 @@ def verdicts_json(judged: Mapping[str, list[V.Claim]]) -> dict[str, Any]:
         return {"metric": c.metric, "scenario": c.scenario, "significant": c.significant,
                 "iafc": c.iafc, "slotine_li": c.slotine_li, "result": c.result}
 
-    return {"margin": V.MARGIN, "rules": list(V.RULES),
-            **{k: [{"key": c.key, "claim": c.claim, "verdict": c.verdict, "universal": c.universal,
-                    "counterexamples": c.counterexamples, "criteria": [crit(x) for x in c.criteria]} for c in cl]
+    return {"margin": V.MARGIN, "tie_band": V.TIE, "energy_ratio": V.ENERGY_RATIO, "rules": list(V.RULES),
+            **{k: [{"key": c.key, "claim": c.claim, "verdict": c.verdict, "note": c.note, "universal": c.universal,
+                    "counterexamples": c.counterexamples, "ties": c.ties, "duplicates": c.duplicates,
+                    "pairs": c.pairs, "criteria": [crit(x) for x in c.criteria]} for c in cl]
                for k, cl in judged.items()}}
 
 
@@ -397,11 +575,15 @@ def claims_table(claims: list[V.Claim]) -> list[str]:
     rows = []
     for c in claims:
         if c.universal:
-            measured = (f"{len(c.counterexamples)} counterexample(s) in {2 * len(c.criteria)} (scenario, joint) pairs "
+            measured = (f"{len(c.counterexamples)} counterexample(s) in {c.pairs} distinct (scenario, joint) pairs "
                         f"of `rms_error_deg_last_period`: " + ("; ".join(c.counterexamples) or "none"))
+            if c.ties:
+                measured += f"<br>ties (within {V.TIE:.0%}): " + "; ".join(c.ties)
         else:
             measured = _criteria_text(c)
-        rows.append([c.claim, measured, f"**{c.verdict}**"])
+        if c.duplicates:
+            measured += "<br>counted once (identical metrics): " + "; ".join(c.duplicates)
+        rows.append([c.claim, measured, f"**{c.verdict}**" + (f" ({c.note})" if c.note else "")])
     return _table(["claim of the study", "criteria and what was measured (T1, T2)", "verdict"], rows)
 
 
@@ -473,15 +655,179 @@ def _value(v: Any) -> str:
     return fmt(v) if isinstance(v, float) else str(v)
 
 
+CLAIM_ORDER = ("transient", "steady-state", "torque", "mass-variation", "theorem-1")
+SHORT_CLAIMS = {
+    "transient": "IAFC improves the start-up transient",
+    "steady-state": "IAFC reduces the steady-state error significantly",
+    "torque": "IAFC reduces the control torque significantly (after the transient)",
+    "mass-variation": "IAFC outperforms Slotine-Li under mass variation",
+    "theorem-1": "Theorem 1: IAFC's steady-state error is always smaller",
+}
+
+
+def mode_text(full: bool, cycles: int, duration: float) -> str:
+    if full:
+        return (f"Mode: `--full`. The steady-state criteria (last-period and loaded error, Theorem 1) read the long runs "
+                f"(`<label>__<scenario>-long`: {duration:g} s + {cycles} x {CYCLE_S:g} s with the pick-and-place cycle "
+                "repeated, the last period at the same phase of the cycle as the short run's); the transient, torque and "
+                "recovery criteria read the short runs.")
+    return (f"Mode: default. Every criterion reads the {duration:g}-s runs, so the steady state is read before the "
+            "adaptive controllers have converged (IAFC is still learning at 10 s); `tt3000 reproduce --full` judges "
+            f"it after {cycles} more pick-and-place cycles and adds the rankings.")
+
+
+def conditions_table(judged: Mapping[str, list[V.Claim]], realistic_ran: bool) -> list[str]:
+    """The opening table: each claim's verdict under each condition."""
+    rows = []
+    for key in CLAIM_ORDER:
+        row = [SHORT_CLAIMS[key]]
+        for cond in CONDITIONS:
+            c = next(x for x in judged[cond] if x.key == key)
+            if cond == "realistic" and not realistic_ran:
+                row.append("not run (no such suite member)")
+            else:
+                row.append(f"**{c.verdict}**" + (f" ({c.note})" if c.note else ""))
+        rows.append(row)
+    return _table(["claim of the study", *(CONDITIONS[c][0] for c in CONDITIONS)], rows)
+
+
+def conditions_text(judged: Mapping[str, list[V.Claim]], realistic_ran: bool) -> list[str]:
+    """Under which conditions each claim holds, in words computed from the verdicts."""
+    out = []
+    for key in CLAIM_ORDER:
+        by: dict[str, list[str]] = {}
+        for cond in CONDITIONS:
+            if cond == "realistic" and not realistic_ran:
+                continue
+            c = next(x for x in judged[cond] if x.key == key)
+            by.setdefault(c.verdict, []).append(CONDITIONS[cond][0])
+        held = by.get("holds", [])
+        where = (f"holds under {', '.join(held)} only" if held and len(held) < sum(map(len, by.values())) else
+                 "holds under every condition measured" if held else "holds under no condition measured")
+        rest = "; ".join(f"{v} under {', '.join(cs)}" for v, cs in by.items() if v != "holds")
+        out.append(f"- {SHORT_CLAIMS[key]}: {where}" + (f" ({rest})" if rest else "") + ".")
+    return out + [""]
+
+
+def convergence_section(results: Mapping[str, dict[str, Any]], runs_dir: Path, cycles: int) -> list[str]:
+    """--full: each long run's steady-state window against the short run's and the cycle before it."""
+    from tt3000.runner.results.timeseries import read_timeseries
+
+    rows = []
+    for key in dict.fromkeys([*PAIR, *RIGID_PAIR]):
+        for sc in [*VARIANTS, *PAYLOAD_MEMBERS, REALISTIC]:
+            short, long = _m(results, f"{key}__{sc}"), _m(results, f"{key}__{sc}{LONG}")
+            if long is None:
+                continue
+            prev = ["n/a", "n/a"]
+            drift = ["n/a", "n/a"]
+            if long.get("status") == "ok":
+                try:
+                    ts = read_timeseries(runs_dir / f"{key}__{sc}{LONG}")
+                    t = ts["t"]
+                    end = float(t[-1]) + float(t[1] - t[0])
+                    w = (t >= end - 1.0 - CYCLE_S - 1e-9) & (t < end - CYCLE_S - 1e-9)
+                    for i, j in enumerate(("t1", "t2")):
+                        e = np.degrees(ts[f"qref_{j}"] - ts[f"q_{j}"])[w]
+                        before = float(np.sqrt(np.mean(e * e))) if e.size else math.nan
+                        now = V.value(long, j, "rms_error_deg_last_period")
+                        prev[i] = fmt(before)
+                        if now is not None and math.isfinite(before) and now > 0:
+                            drift[i] = f"{100.0 * (before - now) / now:+.0f} %"
+                except (OSError, KeyError, ValueError, IndexError):
+                    pass
+            rows.append([f"`{key}`", sc, _pair(short, "rms_error_deg_last_period"), " / ".join(prev),
+                         _pair(long, "rms_error_deg_last_period"), " / ".join(drift)])
+    return ["## The steady state after convergence", "",
+            f"Each long run repeats the pick-and-place cycle ({CYCLE_S:g} s) {cycles} times after the short run's end. "
+            "Last-period RMS error (deg, T1 / T2): in the short run, one cycle before the long run's end, and at its end "
+            "(what the verdicts read), and how much larger the error was one cycle earlier. A controller still improving "
+            "has a positive change; a verdict read at the end can only widen in the favour of the controller that is "
+            "still improving if it is already ahead.", ""] + _table(
+        ["run", "scenario", "short run", "one cycle before the end", "end of the long run", "change over the last cycle"],
+        rows)
+
+
+def ranking_rows(metrics: Mapping[str, Any], controllers: list[str], cases: list[str]) -> list[dict[str, str]]:
+    """Leaderboard rows (the index's text cells) of every controller's run on every case; runs a wall-clock
+    limit ended are left out (no evidence: they rank as missing)."""
+    from tt3000.runner.studies.leaderboard import metric_info
+
+    info = metric_info()
+    rows = []
+
+    def text(v: Any) -> str:
+        if v is None:
+            return ""
+        return "inf" if v == "inf" or (isinstance(v, float) and math.isinf(v)) else repr(float(v))
+
+    for c in controllers:
+        for case in cases:
+            m = metrics.get(f"{c}__{case}")
+            if not m or V.ended_by_limit(m):
+                continue
+            row = {"entry": c, "case": case, "replicate": "0", "status": str(m.get("status")),
+                   "group": case_group(case), "suite_version": str(m.get("suite_version") or "")}
+            for j in JOINTS:
+                jm = m.get(j) or {}
+                for k in info:
+                    if k == "recovery_time_s_max":
+                        rec = jm.get("recovery_time_s") or []
+                        v: Any = (math.inf if any(r is None for r in rec) else max(rec)) if rec else None
+                    else:
+                        v = jm.get(k)
+                    row[f"{j}.{k}"] = text(v)
+            rows.append(row)
+    return rows
+
+
+def ranking_section(metrics: Mapping[str, Any], title: str, intro: str, cases: list[str]) -> list[str]:
+    """A leaderboard (tt3000 leaderboard's rules: mean rank over the cases, robustness shares) of every ranked
+    controller over ``cases``."""
+    from tt3000.runner.studies import leaderboard as LB
+
+    lines = [f"## {title}", "", intro, ""]
+    rows = ranking_rows(metrics, ranked_controllers(), cases)
+    if not rows or not cases:
+        return lines + ["No runs to rank (no such cases in this installation).", ""]
+    board = LB.build(rows, metrics=list(LB.HEADLINE))
+    body = "\n".join([LB.summary_markdown(board), "", LB.robustness_markdown(board), "",
+                      LB.metric_markdown(board, "rms_error_deg_last_period")])
+    body = re.sub(r"^(#+) ", r"#\1 ", body, flags=re.M)  # its sections one level down
+    return lines + [body, "",
+                    "One run per (controller, case): these scenarios draw no random numbers, so replicates would repeat "
+                    "it bit for bit and the leaderboard's confidence interval (Student's t over replicates) is not "
+                    "defined; the cells show the value alone. Ranks are averaged over the cases, ties share a rank, a run "
+                    "that did not finish ranks last (docs/leaderboard.md).", ""]
+
+
 def build_report(specs: list[RunSpec], results: Mapping[str, dict[str, Any]], overrides: Mapping[str, Any],
                  elapsed: float, figures_note: str, gains: Mapping[str, Gains],
-                 judged: Mapping[str, list[V.Claim]]) -> str:
+                 judged: Mapping[str, list[V.Claim]], full: bool = False, runs_dir: Path | None = None,
+                 cycles: int = LONG_CYCLES) -> tuple[str, str]:
+    """report.md and the README's section "What the reproduction shows" (its opening and findings)."""
     from tt3000.runner.execute.experiment import versions
 
     sc = load_scenario("paper", dict(overrides))
+    realistic_ran = any(s.run_id == f"iafc__{REALISTIC}" for s in specs)
+    short = [s for s in specs if not s.run_id.endswith(LONG)]
+    opening = [mode_text(full, cycles, sc.duration), "", *conditions_table(judged, realistic_ran),
+               "Conditions: " + "; ".join(f"**{t}**: {d}" for t, _p, d in CONDITIONS.values()) + ".", "",
+               "Under which conditions each claim holds:", "", *conditions_text(judged, realistic_ran)]
     lines = ["# tt3000 reproduce: the study redone in MuJoCo", "",
-             f"{len(specs)} runs of {sc.duration:g} s simulated each, in {elapsed:.0f} s of wall time. "
-             f"Versions: {json.dumps(versions())}.", ""]
+             f"{len(specs)} runs ({len(short)} of {sc.duration:g} s simulated each"
+             + (f", {len(specs) - len(short)} long ones of {sc.duration + cycles * CYCLE_S:g} s" if full else "")
+             + f"), in {elapsed:.0f} s of wall time. Versions: {json.dumps(versions())}.", ""]
+    lines += opening
+    if not realistic_ran:
+        lines += [f"**The realistic plant was not run:** this installation has no suite member `{REALISTIC}` (it comes "
+                  "with suite 2.0); that condition's column is not measured.", ""]
+    rerun = [o for o in results.values() if o.get("rerun")]
+    limited = [rid for rid, o in results.items() if V.ended_by_limit(o.get("metrics"))]
+    if rerun or limited:
+        lines += [f"{len(rerun)} run(s) ended by a wall-clock limit were run again"
+                  + (f"; still ended by a limit, not measured: {', '.join(f'`{r}`' for r in limited)}" if limited else "")
+                  + ".", ""]
     if overrides:
         lines += [f"Scenario overrides for every run: `{json.dumps(dict(overrides))}`.", ""]
     lines += protocol_section(gains)
@@ -490,6 +836,31 @@ def build_report(specs: list[RunSpec], results: Mapping[str, dict[str, Any]], ov
               "IAFC and Slotine-Li with the protocol's gains (runs `iafc__*`, `slotine_li__*`); the claims on the "
               "study's scenario are read from `paper`, Theorem 1 from every variant and payload member.", ""]
     lines += claims_table(judged["protocol"])
+    lines += ["## The same claims with Slotine-Li's textbook regressor", "",
+              "Slotine-Li with the rigid-body regressor only (runs `slotine_li-rigid__*`): friction and the "
+              "disturbance are no longer in its model's span.", ""]
+    lines += claims_table(judged["rigid"])
+    lines += [f"## The same claims on the realistic plant (`{REALISTIC}`)", ""]
+    lines += claims_table(judged["realistic"]) if realistic_ran else ["Not run: no such suite member here.", ""]
+    if full and runs_dir is not None:
+        lines += convergence_section(results, runs_dir, cycles)
+    metrics = {rid: r.get("metrics") for rid, r in results.items()}
+    if full:
+        cases = [c for c, _s, _o in ranking_cases(overrides)]
+        unmodelled = [c for c in cases if case_group(c) == "unmodelled"]
+        lines += ranking_section(metrics, "Where model-free adaptation pays", (
+            f"Every controller with gains in runner/gains (protocol gains) on the `unmodelled` group (members "
+            f"`{UNMODELLED_PREFIX}*`: effects that no controller's model holds), ranked by the leaderboard's rules. "
+            "Model-free adaptation (IAFC) pays where it places above the structured controllers (computed torque, "
+            "Slotine-Li)."), unmodelled)
+        lines += ranking_section(metrics, "Ranking of every controller", (
+            "Every controller with gains on every case of the reproduction: the study's scenario and its variants "
+            "(criterion `study`), the payload members (`payload`) and the unmodelled group (`unmodelled`), with the "
+            "leaderboard's rules."), cases)
+    else:
+        lines += ["## Where model-free adaptation pays; ranking of every controller", "",
+                  "Not in this mode: `tt3000 reproduce --full` ranks every controller with gains on the unmodelled group "
+                  "and on every case, by the leaderboard's rules.", ""]
     lines += printed_section(results)
     lines += supervisor_section(results, specs)
     lines += startup_section(results)
@@ -507,6 +878,13 @@ def build_report(specs: list[RunSpec], results: Mapping[str, dict[str, Any]], ov
     lines += claims_table([c for c in judged["hand"] if not c.universal and c.key != "mass-variation"])
     lines += ["## Metrics per configuration and scenario", ""]
     scenarios = [(v, d) for v, (d, _o) in VARIANTS.items()] + [(m, f"suite member {m}") for m in PAYLOAD_MEMBERS]
+    for s in specs:  # the realistic plant, the unmodelled group, the long runs: in plan order
+        variant = s.run_id.partition("__")[2]
+        if variant not in {v for v, _d in scenarios}:
+            base = variant[:-len(LONG)] if variant.endswith(LONG) else variant
+            desc = f"{'paper, ' + base if base in VARIANTS else 'suite member ' + base}" + (
+                f", long: {cycles} pick-and-place cycles more" if variant.endswith(LONG) else "")
+            scenarios.append((variant, desc))
     for variant, desc in scenarios:
         runs = [s for s in specs if s.run_id.endswith(f"__{variant}")]
         if not runs:
@@ -543,8 +921,11 @@ def build_report(specs: list[RunSpec], results: Mapping[str, dict[str, Any]], ov
               "under `reference/<variant>`), with a blueprint like Figures 4.3-4.8: `tt3000 replay reproduce.rrd --web`.",
               f"- {figures_note}",
               "- `verdicts.json`: the verdicts and every number they rest on.",
-              "- `runs/<run>/`: config.json, timeseries.parquet, metrics.json of each run.", ""]
-    return "\n".join(lines)
+              "- `runs/<run>/`: config.json, timeseries.parquet, metrics.json of each run.",
+              "- `readme_section.md`: the opening of this report and its findings, as README.md's \"What the "
+              "reproduction shows\" (`python benchmarks/regenerate_readme.py` puts it there).", ""]
+    readme = [*opening, "What separates the causes (from the same report):", "", *finding_bullets(results), ""]
+    return "\n".join(lines), "\n".join(readme)
 
 
 def printed_section(results: Mapping[str, dict[str, Any]]) -> list[str]:
@@ -582,7 +963,22 @@ def startup_section(results: Mapping[str, dict[str, Any]]) -> list[str]:
         m = _m(results, f"{key}__paper")
         rows.append([f"`{key}`", _pair(m, "max_torque_startup", True), _pair(m, "max_torque_after_startup", True),
                      _pair(m, "max_torque_after_transient")])
-    return ["## Start-up torque", "",
+    settle = []
+    for key in ("iafc", "slotine_li", "computed_torque", "pd"):
+        m = _m(results, f"{key}__paper")
+        settle.append([f"`{key}`", _pair(m, "rms_error_deg_transient"), _pair(m, "control_energy_transient"),
+                       _pair(m, "startup_settling_time_s"), _pair(m, "switch_settling_time_max_s"),
+                       _pair(m, "settling_time_s")])
+    lines = ["## Start-up and payload recovery apart", "",
+             "The start-up transient is judged on its own: RMS error and control energy (integral of tau^2, N^2 m^2 s) "
+             "in the first second, and the time from which the error stays within 1 deg until the first payload "
+             "switch ('never': not by then). Each payload switch is judged on its own segment: the worst time after a "
+             "switch until the error stays within 1 deg to the next switch. The last column is the old settling time "
+             "(last exit from 1 deg over the whole run): with payload switches it measures the recovery from the last "
+             "switch, so no verdict reads it.", ""]
+    lines += _table(["run (paper)", "RMS error < 1 s (deg)", "control energy < 1 s", "start-up settling (s)",
+                     "worst switch settling (s)", "last exit from 1 deg (s)"], settle)
+    return lines + ["## Start-up torque", "",
             "The study starts with an error of 0.5 and 1 rad. Peak applied torque in the first 0.2 s, after it, and after "
             "the 1 s transient (T1 / T2, N m); the torque verdict reads the last. IAFC's start-up swing is its laws' own: "
             "integrated in continuous time on the same plant they give the same peaks (`python "
@@ -609,7 +1005,11 @@ def findings(results: Mapping[str, dict[str, Any]]) -> list[str]:
              "switched on and off separately, the disturbance moved off the reference's frequency, the drives limited.", ""]
     lines += _table(["run", *VARIANTS], [[k, *(_pair(_m(results, f"{k}__{v}"), "rms_error_deg_after_transient")
                                               for v in VARIANTS)] for k in main])
+    return lines + finding_bullets(results) + [""]
 
+
+def finding_bullets(results: Mapping[str, dict[str, Any]]) -> list[str]:
+    """What the numbers say, computed (report.md's "What the runs show" and the README's section)."""
     def after(key: str, variant: str) -> list[float | None]:
         m = _m(results, f"{key}__{variant}")
         return [V.value(m, j, "rms_error_deg_after_transient") for j in ("t1", "t2")]
@@ -643,14 +1043,22 @@ def findings(results: Mapping[str, dict[str, Any]]) -> list[str]:
         bullets.append(f"- With the disturbance off the reference's frequency (sqrt(2) Hz): IAFC {fmt(off_i[0])} / "
                        f"{fmt(off_i[1])} deg, Slotine-Li {fmt(off_s[0])} / {fmt(off_s[1])} deg after the transient; {who} "
                        "tracks better there.")
+    rig, sl = _m(results, "slotine_li-rigid__paper"), _m(results, "slotine_li__paper")
+    if rig and sl and rig.get("status") == sl.get("status") == "ok":
+        r = [V.value(rig, j, "rms_error_deg_last_period") for j in JOINTS]
+        x = [V.value(sl, j, "rms_error_deg_last_period") for j in JOINTS]
+        bullets.append(f"- Slotine-Li's accuracy on `paper` rests on its regressor holding the plant's friction: with the "
+                       f"textbook rigid-body regressor its last-period error is {fmt(r[0])} / {fmt(r[1])} deg, against "
+                       f"{fmt(x[0])} / {fmt(x[1])} deg with the exact one (`regressor = \"rigid\"`, runs "
+                       "`slotine_li-rigid__*`).")
     bullets.append(torque_budget())
-    return lines + bullets + [""]
+    return bullets
 
 
 def verdict_summary(specs: list[RunSpec], results: Mapping[str, dict[str, Any]], judged: Mapping[str, list[V.Claim]]) -> str:
     lines = ["claim verdicts (IAFC vs Slotine-Li, protocol gains):"]
     for c in judged["protocol"]:
-        lines.append(f"  {c.verdict:>14}  {c.claim}")
+        lines.append(f"  {c.verdict:>14}  {c.claim}" + (f" [{c.note}]" if c.note else ""))
     bad = [f"{s.run_id} ({_status(_m(results, s.run_id))})" for s in specs if (_m(results, s.run_id) or {}).get("status") != "ok"]
     if bad:
         lines.append(f"runs not ok: {', '.join(bad)}")

@@ -430,7 +430,9 @@ def write_products(out: Path, specs: list[RunSpec], outcomes: list[dict[str, Any
     geo = geometry(Plant(load_scenario("paper", dict(overrides))))
     results = {o["run_id"]: o for o in outcomes}
     write_recording(out / "reproduce.rrd", [s for s in specs if s.in_recording], results, geo)
-    names = figures.write_figures(out / "figures", results, compared=PAIR, variants=list(VARIANTS))
+    # the figures draw the short runs (the long runs and the rankings' are in the report's tables)
+    names = figures.write_figures(out / "figures", {s.run_id: results[s.run_id] for s in specs if s.keep},
+                                  compared=PAIR, variants=list(VARIANTS))
     figures_note = (f"figures/ (each a 300 dpi PNG and a PDF): {', '.join(names)}" if names else
                     "figures/ not written: matplotlib is missing; install it with `pip install 'tt3000-bench[plots]'`")
     metrics = {rid: r.get("metrics") for rid, r in results.items()}
@@ -672,7 +674,8 @@ def mode_text(full: bool, cycles: int, duration: float) -> str:
                 "repeated, the last period at the same phase of the cycle as the short run's); the transient, torque and "
                 "recovery criteria read the short runs.")
     return (f"Mode: default. Every criterion reads the {duration:g}-s runs, so the steady state is read before the "
-            "adaptive controllers have converged (IAFC is still learning at 10 s); `tt3000 reproduce --full` judges "
+            "adaptive controllers have stopped adapting (the long runs of `--full` show by how much it still moves); "
+            "`tt3000 reproduce --full` judges "
             f"it after {cycles} more pick-and-place cycles and adds the rankings.")
 
 
@@ -815,9 +818,9 @@ def build_report(specs: list[RunSpec], results: Mapping[str, dict[str, Any]], ov
                "Conditions: " + "; ".join(f"**{t}**: {d}" for t, _p, d in CONDITIONS.values()) + ".", "",
                "Under which conditions each claim holds:", "", *conditions_text(judged, realistic_ran)]
     lines = ["# tt3000 reproduce: the study redone in MuJoCo", "",
-             f"{len(specs)} runs ({len(short)} of {sc.duration:g} s simulated each"
-             + (f", {len(specs) - len(short)} long ones of {sc.duration + cycles * CYCLE_S:g} s" if full else "")
-             + f"), in {elapsed:.0f} s of wall time. Versions: {json.dumps(versions())}.", ""]
+             (f"{len(specs)} runs ({len(short)} of {sc.duration:g} s simulated each, {len(specs) - len(short)} long ones "
+              f"of {sc.duration + cycles * CYCLE_S:g} s)" if full else f"{len(specs)} runs of {sc.duration:g} s simulated each")
+             + f", in {elapsed:.0f} s of wall time. Versions: {json.dumps(versions())}.", ""]
     lines += opening
     if not realistic_ran:
         lines += [f"**The realistic plant was not run:** this installation has no suite member `{REALISTIC}` (it comes "

@@ -121,6 +121,7 @@ def test_better_tracking_at_more_than_twice_the_energy_says_so():
     assert claim.key == "transient" and claim.verdict == "holds"
     assert claim.note == "at 11.0x (T1) Slotine-Li's control energy in the first second"
     assert claim.verdict_line == "holds (at 11.0x (T1) Slotine-Li's control energy in the first second)"
+    assert claim.energy == [[110.0, 10.0], [15.0, 10.0]]  # reported beside the error whatever the ratio
     runs["iafc__paper"]["t1"]["control_energy_transient"] = 19.0
     assert V.claims(runs, variants=["paper"], payload_members=())[0].note == ""
 

@@ -468,7 +468,7 @@ def verdicts_json(judged: Mapping[str, list[V.Claim]]) -> dict[str, Any]:
     return {"margin": V.MARGIN, "tie_band": V.TIE, "energy_ratio": V.ENERGY_RATIO, "rules": list(V.RULES),
             **{k: [{"key": c.key, "claim": c.claim, "verdict": c.verdict, "note": c.note, "universal": c.universal,
                     "counterexamples": c.counterexamples, "ties": c.ties, "duplicates": c.duplicates,
-                    "pairs": c.pairs, "criteria": [crit(x) for x in c.criteria]} for c in cl]
+                    "pairs": c.pairs, "energy": c.energy, "criteria": [crit(x) for x in c.criteria]} for c in cl]
                for k, cl in judged.items()}}
 
 
@@ -583,6 +583,9 @@ def claims_table(claims: list[V.Claim]) -> list[str]:
                 measured += f"<br>ties (within {V.TIE:.0%}): " + "; ".join(c.ties)
         else:
             measured = _criteria_text(c)
+        if c.energy:
+            measured += "<br>beside it, the control energy in the first second (N^2 m^2 s): " + "; ".join(
+                f"{j.upper()} IAFC {fmt(e[0])} vs Slotine-Li {fmt(e[1])}" for j, e in zip(("t1", "t2"), c.energy))
         if c.duplicates:
             measured += "<br>counted once (identical metrics): " + "; ".join(c.duplicates)
         rows.append([c.claim, measured, f"**{c.verdict}**" + (f" ({c.note})" if c.note else "")])

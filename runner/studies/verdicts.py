@@ -106,6 +106,7 @@ class Claim:
     pairs: int = 0  # universal claims: the distinct (scenario, joint) pairs judged
     verdict: str = ""
     note: str = ""  # e.g. the control energy the better tracking cost
+    energy: list[list[float | None]] = field(default_factory=list)  # transient: [IAFC, Slotine-Li] per joint
 
     @property
     def verdict_line(self) -> str:
@@ -280,6 +281,8 @@ def claims(runs: Mapping[str, Any], *, variants: Sequence[str], payload_members:
     out[3].duplicates = [f"{sc}{steady_suffix}" for sc in loaded_scenarios if sc not in keep]
     tracking = {"transient": ("control_energy_transient", False, "in the first second", ""),
                 "steady-state": ("rms_torque_after_transient", True, "after the transient", steady_suffix)}
+    a, b = runs.get(f"{pair[0]}__{main}"), runs.get(f"{pair[1]}__{main}")
+    out[0].energy = [[value(a, j, "control_energy_transient"), value(b, j, "control_energy_transient")] for j in JOINTS]
     for c in out:
         if c.key in tracking and any(k.result == "holds" for k in c.criteria):
             metric, squared, window, suffix = tracking[c.key]

@@ -29,7 +29,7 @@ FIGURES = ("fig4_6_iafc_t1.png", "summary_steady_state_error.png", "torque_compa
 def section(out: Path) -> str:
     report = (out / "report.md").read_text(encoding="utf-8")
     verdicts = json.loads((out / "verdicts.json").read_text(encoding="utf-8"))
-    runs = re.search(r"^(\d+ runs .*?) Versions:", report, flags=re.M)
+    runs = re.search(r"^(\d+ runs .*?, in \d+ s of wall time)\.", report, flags=re.M)
     mode = "tt3000 reproduce --full" if verdicts.get("mode") == "full" else "tt3000 reproduce"
     body = (out / "readme_section.md").read_text(encoding="utf-8").strip()
     intro = (
@@ -39,7 +39,8 @@ def section(out: Path) -> str:
         "on variants that separate the causes and on the suite's held-out payload members, and reads the\n"
         "study's claims under three conditions. The rules (a 5 % tie band, a 20 % margin for \"significantly\",\n"
         "duplicate evidence counted once, runs ended by a wall-clock limit never evidence) are written at the\n"
-        "top of the report, and a test recomputes every verdict from the runs' files. Measured on this machine\n"
+        "top of the report and in [`docs/reproduce.md`](docs/reproduce.md), and a test recomputes every verdict\n"
+        "from the runs' files. Measured on this machine\n"
         f"(`{mode}`, {runs.group(1) if runs else 'see report.md'}); errors in degrees, T1 / T2:")
     figs = ("![IAFC, T1 axis, paper scenario (the study's Fig. 4.6 redone)](docs/img/fig4_6_iafc_t1.png)\n\n"
             "![Steady-state error of every run of the reproduction](docs/img/summary_steady_state_error.png)\n\n"

@@ -9,6 +9,7 @@ structure, Slotine-Li with the textbook rigid-body regressor, and the realistic 
 adds the long runs the steady state is judged on (the pick-and-place cycle repeated) and the
 ranking of every controller with gains.  Writes, in DIR: ``report.md``, ``verdicts.json``,
 ``reproduce.rrd``, ``figures/`` and ``runs/<label>__<scenario>/`` (what ``tt3000 run`` writes).
+The conditions, windows, rules and modes: docs/reproduce.md.
 """
 
 from __future__ import annotations

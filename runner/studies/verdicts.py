@@ -17,6 +17,7 @@ the same metric of Slotine-Li, on both joints.  The rules (:data:`RULES`, quoted
   control energy says so beside its verdict.
 
 Pure functions of metric dicts (run id -> the content of its metrics.json): tests recompute them.
+What each verdict rests on (windows, conditions, rules): docs/reproduce.md.
 """
 
 from __future__ import annotations

@@ -346,6 +346,11 @@ def test_reproduce_refuses_a_non_empty_out_dir(tmp_path, capsys):
     assert (tmp_path / "x" / "f").read_text() == "keep me"
     assert main(["reproduce", "--out", str(tmp_path / "y"), "--set", "durationn=0.1"]) == 2
     assert not (tmp_path / "y").exists()
+    assert main(["reproduce", "--out", str(tmp_path / "z"), "--long-cycles", "3"]) == 2  # no long runs without --full
+    assert main(["reproduce", "--out", str(tmp_path / "z"), "--full", "--long-cycles", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "--long-cycles: only with --full" in err and "--long-cycles 0: expected an integer >= 1" in err
+    assert not (tmp_path / "z").exists()
 
 
 def test_report_tables_are_well_formed(reproduced):

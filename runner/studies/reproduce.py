@@ -750,7 +750,9 @@ def convergence_section(results: Mapping[str, dict[str, Any]], runs_dir: Path, c
             "Last-period RMS error (deg, T1 / T2): in the short run, one cycle before the long run's end, and at its end "
             "(what the verdicts read), and how much larger the error was one cycle earlier. A controller still improving "
             "has a positive change; a verdict read at the end can only widen in the favour of the controller that is "
-            "still improving if it is already ahead.", ""] + _table(
+            "still improving if it is already ahead. With the disturbance at sqrt(2) Hz (off-frequency) the last period "
+            "meets another phase of the disturbance in every cycle, so its change there is that phase, not adaptation.",
+            ""] + _table(
         ["run", "scenario", "short run", "one cycle before the end", "end of the long run", "change over the last cycle"],
         rows)
 

@@ -26,8 +26,7 @@ def register(sub: Any) -> None:
                     "rigid-body regressor, and the realistic plant (suite member suite-unmodelled-realistic).\n"
                     "--full adds long runs (the pick-and-place cycle repeated) for the steady state, and ranks every\n"
                     "controller with gains.  Exit 1 when a run failed (a diverging run is a result).",
-        epilog=examples("tt3000 reproduce                                   # into runs/reproduce-<timestamp>",
-                        "tt3000 reproduce --full --out runs/full                 # the verdicts of the README",
+        epilog=examples("tt3000 reproduce --full --out runs/full       # the README's verdicts (default --out: runs/reproduce-<timestamp>)",
                         "tt3000 reproduce --params-file tuned/iafc.toml --params-file tuned/slotine_li.toml --out runs/tuned"),
         **raw())
     completes(p.add_argument("--out", help="output directory (default runs/reproduce-<timestamp>)"), "dir")

@@ -421,7 +421,10 @@ def test_the_shipped_protocol_gains_were_never_tuned_on_a_scenario_a_verdict_rea
     from tt3000.runner.studies.tune import DEFAULT_TRAIN, REPRODUCTION_MEMBERS
 
     gains = protocol_gains()
-    assert set(gains) == {e.controller for e in ENTRIES}  # every controller of the reproduction has a file
+    from tt3000.runner.studies.reproduce import ranked_controllers
+
+    # every controller of the reproduction has a file, and every file of a registered controller is read (rankings)
+    assert set(gains) == {e.controller for e in ENTRIES} | set(ranked_controllers())
     read = {"paper", *PAYLOAD_MEMBERS, *REPRODUCTION_MEMBERS}
     assert not read & set(DEFAULT_TRAIN)
     for c, g in gains.items():

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from tt3000.runner.cli.app import main
+from tt3000.runner.execute.task import Task
 from tt3000.runner.results.timeseries import read_timeseries
 from tt3000.runner.studies import reproduce as R
 from tt3000.runner.studies.reproduce import ENTRIES, PAYLOAD_MEMBERS, REALISTIC, VARIANTS, plan
@@ -551,14 +552,14 @@ def test_a_run_ended_by_a_wall_clock_limit_is_run_again(tmp_path):
 
         def results(self, tasks, root):
             for t in tasks:
-                self.seen.append(t["run_id"])
-                assert not (tmp_path / t["run_id"]).exists()
-                yield {"run_id": t["run_id"], "status": "ok", "metrics": {"status": "ok"}, "files": None}
+                self.seen.append(t.run_id)
+                assert not (tmp_path / t.run_id).exists()
+                yield {"run_id": t.run_id, "status": "ok", "metrics": {"status": "ok"}, "files": None}
 
-    tasks = [{"run_id": r} for r in ("a", "b", "c")]
-    outcomes = [{"run_id": "a", "metrics": {"status": "ok"}},
+    tasks = [Task(r, "pd", {}, {}, "paper", "paper") for r in ("a", "b", "c")]
+    outcomes = [{"run_id": "a", "metrics": {"status": "failed", "message": "update raised", "ended_by": "controller"}},
                 {"run_id": "b", "metrics": {"status": "failed", "message": "wall-clock limit of 60 s reached"}},
-                {"run_id": "c", "metrics": {"status": "ok", "ended_by": "time_limit"}}]
+                {"run_id": "c", "metrics": {"status": "failed", "ended_by": "limit"}}]
     for r in ("b", "c"):
         (tmp_path / r).mkdir()
         (tmp_path / r / "metrics.json").write_text("{}")

@@ -98,17 +98,21 @@ def test_a_run_ended_by_a_wall_clock_limit_is_never_evidence():
     limited = [metrics(status="failed", **{key: 0.1}) for _ in range(3)]
     limited[0]["message"] = "run stopped: wall-clock limit of 600 s reached"
     limited[1]["message"] = "the watchdog ended the run"
-    limited[2]["ended_by"] = "time_limit"
+    limited[2]["ended_by"] = "limit"  # docs/limits.md
     for m in limited:
         assert V.ended_by_limit(m)
         runs = {"iafc__a": m, "slotine_li__a": metrics(**{key: 0.2})}
         claim = V.theorem_1(runs, ["a"])
         assert claim.verdict == "not measured" and not claim.counterexamples  # not IAFC's failure
     ok_marked = metrics(**{key: 0.1})
-    ok_marked["ended_by"] = "wall_clock"
+    ok_marked["ended_by"] = "limit"
     assert V.value(ok_marked, "t1", key) is None  # even marked ok, a limit's run is no evidence
-    for natural in ({"ended_by": "duration"}, {"ended_by": None}, {"status": "failed", "message": "ValueError: x"},
-                    {"status": "diverged", "ended_by": "divergence"}):
+    # the run's own end, its divergence and its controller's own failure are evidence; so is a failure whose
+    # ended_by says it was not a limit, whatever its message says
+    for natural in ({"ended_by": None}, {"status": "failed", "message": "ValueError: x"},
+                    {"status": "diverged", "ended_by": "divergence"},
+                    {"status": "failed", "message": "update raised", "ended_by": "controller"},
+                    {"status": "failed", "message": "the plug-in's own timeout fired", "ended_by": "controller"}):
         assert not V.ended_by_limit({**metrics(), **natural}), natural
 
 

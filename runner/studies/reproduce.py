@@ -381,7 +381,7 @@ def run(out: Path, overrides: Mapping[str, Any], gains: Mapping[str, Gains], exe
     return specs, outcomes, time.perf_counter() - t0
 
 
-def rerun_limit_ended(tasks: list[dict[str, Any]], outcomes: list[dict[str, Any]], runs: Path, executor: Backend,
+def rerun_limit_ended(tasks: list[Task], outcomes: list[dict[str, Any]], runs: Path, executor: Backend,
                       on_result: Any = None) -> list[dict[str, Any]]:
     """The outcomes with every run a wall-clock limit ended (verdicts.ended_by_limit) run once more, its
     directory removed first; a rerun outcome carries ``rerun`` True."""
@@ -391,7 +391,7 @@ def rerun_limit_ended(tasks: list[dict[str, Any]], outcomes: list[dict[str, Any]
     if not limited:
         return outcomes
     for i in limited:
-        shutil.rmtree(runs / tasks[i]["run_id"], ignore_errors=True)
+        shutil.rmtree(runs / tasks[i].run_id, ignore_errors=True)
     again = run_tasks([tasks[i] for i in limited], runs, executor, on_result)
     outcomes = list(outcomes)
     for i, o in zip(limited, again):

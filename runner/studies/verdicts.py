@@ -61,20 +61,18 @@ RULES = (
     "Every number is read from the runs' metrics.json; errors in degrees, torques in N m, times in s.",
 )
 
-#: Messages of failed runs that a wall-clock limit ended (the runner's watchdog, a pool's time limit).
+#: Messages of failed runs that a limit ended, in metrics.json files written before ``ended_by`` existed.
 _LIMIT_MESSAGE = re.compile(r"time limit|wall[- ]?clock|watchdog|timed out|timeout", re.IGNORECASE)
-#: ``ended_by`` values that are a run's own ending, not a limit of the runner.
-_NATURAL_ENDINGS = {"", "end", "duration", "completed", "finished", "diverged", "divergence"}
 
 
 def ended_by_limit(metrics: Mapping[str, Any] | None) -> bool:
-    """Whether a run was ended by a wall-clock limit of the runner: an ``ended_by`` field naming something
-    else than the run's own end (or divergence), or a failed run whose message speaks of a time limit."""
+    """Whether a run was ended by a limit of the runner (docs/limits.md: ``ended_by`` is "limit"), not by
+    its own end, a divergence or its controller's failure.  A metrics.json without ``ended_by`` (written
+    before the field existed) counts as limit-ended when it failed with a message about a time limit."""
     if not metrics:
         return False
-    by = metrics.get("ended_by")
-    if by is not None and not (isinstance(by, str) and by.strip().lower() in _NATURAL_ENDINGS):
-        return True
+    if "ended_by" in metrics:
+        return metrics.get("ended_by") == "limit"
     return metrics.get("status") == "failed" and bool(_LIMIT_MESSAGE.search(str(metrics.get("message") or "")))
 
 

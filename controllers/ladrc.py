@@ -21,6 +21,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from tt3000.controllers.base import ArmInfo, ConfigError, ControllerBase, JointState, Param, Reference
+from tt3000.controllers.linalg import floor_sym2
 
 __all__ = ["LADRC", "current_estimator_gains", "euler_gains", "reduced_gains"]
 
@@ -117,7 +118,7 @@ class LADRC(ControllerBase):
         m11, m12, m22 = a1 + 2.0 * a3 * c, a2 + a3 * c, a4
         fl = self._floor
         if self._matrix:
-            m11, m12, m22 = _floor2(m11, m12, m22, fl)
+            m11, m12, m22 = floor_sym2(m11, m12, m22, fl)
         else:
             m11, m12, m22 = max(m11, fl), 0.0, max(m22, fl)
         self._m = (m11, m12, m22)
@@ -198,17 +199,3 @@ class LADRC(ControllerBase):
         m11, m12, m22 = self._m
         return {"z1": np.array([a1, b1]), "z2": np.array([a2, b2]), "z3": np.array([a3, b3]),
                 "f_torque": np.array([m11 * a3 + m12 * b3, m12 * a3 + m22 * b3]), "b0": self.b0.copy()}
-
-
-def _floor2(a: float, b: float, d: float, floor: float) -> tuple[float, float, float]:
-    """The symmetric [[a, b], [b, d]] with its eigenvalues raised to at least floor (same eigenvectors)."""
-    half_tr, r = 0.5 * (a + d), math.hypot(0.5 * (a - d), b)
-    lo, hi = half_tr - r, half_tr + r
-    if lo >= floor:
-        return a, b, d
-    if r == 0.0:
-        return max(lo, floor), 0.0, max(lo, floor)
-    lo2, hi2 = max(lo, floor), max(hi, floor)
-    # M = lo P_lo + hi P_hi with P_hi = (M - lo I) / (hi - lo); the floored matrix is lo2 (I - P_hi) + hi2 P_hi
-    w = (hi2 - lo2) / (hi - lo)
-    return lo2 + w * (a - lo), w * b, lo2 + w * (d - lo)

@@ -24,3 +24,19 @@ def test_eigenvalues_of_symmetric_2x2_match_eigvalsh():
 
 def test_a_multiple_of_the_identity_has_no_gap():
     assert eig_sym2(2.5, 0.0, 2.5) == (2.5, 0.0)
+
+
+def test_floor_sym2_is_the_eigendecomposition_with_its_eigenvalues_floored():
+    """Against numpy's eigh: V diag(max(lambda, floor)) V^T, for matrices below, across and above the floor."""
+    from tt3000.controllers.linalg import floor_sym2
+
+    rng = np.random.default_rng(7)
+    for _ in range(500):
+        a, b, d = (float(x) for x in rng.normal(0.0, 1.0, 3))
+        floor = float(rng.uniform(-0.5, 1.5))
+        lam, V = np.linalg.eigh([[a, b], [b, d]])
+        want = V @ np.diag(np.maximum(lam, floor)) @ V.T
+        got = floor_sym2(a, b, d, floor)
+        np.testing.assert_allclose(got, (want[0, 0], want[0, 1], want[1, 1]), rtol=1e-9, atol=1e-12)
+    assert floor_sym2(2.0, 0.5, 3.0, 1.0) == (2.0, 0.5, 3.0)  # above the floor: the matrix itself
+    assert floor_sym2(0.2, 0.0, 0.2, 1.0) == (1.0, 0.0, 1.0)  # a multiple of I

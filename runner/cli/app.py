@@ -140,20 +140,61 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _raise_terminated(signum: int, frame: Any) -> None:
+    from tt3000.runner.config.errors import Terminated
+
+    raise Terminated(signum)
+
+
+def _signals() -> dict[int, Any]:
+    """SIGTERM and SIGHUP end a command as Ctrl-C does (runs kept, nothing half-written); a signal that
+    is ignored (nohup) stays ignored.  Returns the handlers replaced, to restore."""
+    import signal
+    import threading
+
+    old: dict[int, Any] = {}
+    if threading.current_thread() is not threading.main_thread():
+        return old
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        if signal.getsignal(sig) == signal.SIG_DFL:
+            old[sig] = signal.signal(sig, _raise_terminated)
+    return old
+
+
 def main(argv: list[str] | None = None) -> int:
+    import signal
+
+    from tt3000.runner.config.errors import PluginExit, interruption, signal_of, unwatch_sigint, watch_sigint
+
     parser = build_parser()
+    old = _signals()
+    sigint = watch_sigint()
     try:
-        args = parser.parse_args(argv)
-        return int(args.func(args))
+        args = parser.parse_args(argv)  # --help and --version exit here (SystemExit 0)
+        try:
+            return int(args.func(args))
+        except SystemExit as exc:  # plug-in code in this process: a failed run, never the plug-in's exit code
+            raise PluginExit(f"plug-in code called sys.exit({exc.code!r})") from None
     except InputError as exc:
         print(f"tt3000: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
-    except KeyboardInterrupt:
-        print("tt3000: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except PluginExit as exc:
+        print(f"tt3000: error: {exc}; the run failed", file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt as exc:
+        how = interruption(exc)
+        print("tt3000: interrupted" + ("" if how == "Ctrl-C" else f" ({how})"), file=sys.stderr)
+        return 128 + signal_of(exc)
     except BrokenPipeError:  # output piped into e.g. head
         sys.stderr.close()
         return EXIT_OK
+    finally:
+        files = sys.modules.get("tt3000.runner.config.files")  # not imported: nothing was locked
+        if files is not None:
+            files.release_all_out_dirs()
+        unwatch_sigint(sigint)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
 
 
 if __name__ == "__main__":

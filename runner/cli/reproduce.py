@@ -57,14 +57,17 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     try:
         specs, outcomes, elapsed = reproduce.run(out, overrides, gains, executor, bar.update,
                                                   record=args.per_run_recordings)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        from tt3000.runner.config.errors import interruption, signal_of
+
         executor.abort()
         bar.close()
         kept, removed = reproduce.discard_unfinished(out / "runs")
-        print(f"tt3000: interrupted; {kept} finished run(s) kept in {out / 'runs'}"
+        how = interruption(exc)
+        print(f"tt3000: interrupted{'' if how == 'Ctrl-C' else f' ({how})'}; {kept} finished run(s) kept in {out / 'runs'}"
               + (f", {removed} unfinished removed" if removed else "")
               + "; no report was written (rerun reproduce with a new --out)", file=sys.stderr)
-        return 130
+        return 128 + signal_of(exc)
     executor.close()
     bar.close()
     summary = reproduce.write_products(out, specs, outcomes, overrides, elapsed, gains)

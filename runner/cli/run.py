@@ -9,7 +9,7 @@ from typing import Any
 
 from tt3000.runner.cli.common import arg, completes, examples, print_next, raw
 
-EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
+EXIT_OK, EXIT_FAILED = 0, 1
 
 
 def register(sub: Any) -> None:
@@ -45,7 +45,12 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario, parse_overrides(args.set))
     params = {**load_params_file(args.params_file, args.controller), **parse_params(args.param)}
-    prepare(args.controller, params, scenario)  # bad input: exit 2 before anything is written
+    from tt3000.runner.config.errors import PluginExit
+
+    try:
+        prepare(args.controller, params, scenario)  # bad input: exit 2 before anything is written
+    except PluginExit:
+        pass  # plug-in code that exits: its run, in a worker below, fails and says why (exit 1)
     out = prepare_out_dir(args.out, fresh=True, force=args.force, what="the results of an earlier run")
     # The run itself in a worker process: a plug-in that exits, crashes or hangs ends its run, not
     # this command, and the rows up to there are kept.
@@ -53,9 +58,13 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     try:
         res = run_isolated(args.controller, params, scenario, out, record=not args.no_record, csv=args.csv)
-    except Interrupted:
-        print("tt3000: interrupted; partial data kept in " + str(out), file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except Interrupted as exc:
+        from tt3000.runner.config.errors import interruption
+
+        m = exc.result.get("metrics") or {}
+        print(f"tt3000: interrupted ({interruption(exc)}); the run's first {m.get('rows', 0)} rows kept in {out} "
+              "(metrics.json: status failed, interrupted true)", file=sys.stderr)
+        return 128 + getattr(exc, "signum", 2)
     metrics = res["metrics"]
     print_summary(metrics, out)
     return EXIT_OK if metrics["status"] == "ok" else EXIT_FAILED
@@ -76,7 +85,8 @@ def print_summary(metrics: dict[str, Any], out: Path) -> None:
 
         print(f"{j:6} {f(m['rms_error_deg'], 14)} {f(m['max_error_deg'], 14)} {f(m['rms_error_deg_last_period'], 16)} "
               f"{f(m['rms_torque'], 14)} {f(m['max_torque'], 9)}")
-    files = [p.name for p in sorted(Path(out).iterdir()) if p.is_file()] if Path(out).is_dir() else []
+    files = [p.name for p in sorted(Path(out).iterdir()) if p.is_file() and not p.name.startswith(".")] \
+        if Path(out).is_dir() else []
     print(f"outputs in {out}: {', '.join(files)}")
     if "recording.rrd" in files:
         print_next(f"tt3000 replay {arg(Path(out) / 'recording.rrd')}        # watch it (--web: in a browser)")

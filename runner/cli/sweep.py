@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import signal
 import sys
 from typing import Any
 
@@ -125,9 +126,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
           f"skipped {outcome.skipped} finished; {outcome.elapsed:.1f} s")
     print(f"outputs in {out}: {', '.join(p.name for p in outcome.index)}, sweep.json, runs/")
     if outcome.interrupted:
-        print(f"tt3000: interrupted; {len(outcome.tasks) - len(outcome.rows)} runs not done; "
+        how = "" if outcome.signum in (0, 2) else f" ({signal.Signals(outcome.signum).name})"
+        print(f"tt3000: interrupted{how}; {len(outcome.tasks) - len(outcome.rows)} runs not done; "
               "rerun the same command to resume", file=sys.stderr)
-        return 130
+        return 128 + (outcome.signum or 2)
     steps = [f"tt3000 leaderboard {arg(out)}        # statistics, ranking and robustness"]
     if outcome.counts.get("failed"):
         steps.append("the same command with --retry-failed    # after fixing what made them fail (see index.csv, "

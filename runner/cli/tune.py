@@ -127,11 +127,13 @@ def cmd_tune(args: argparse.Namespace) -> int:
             bar.write(f"{c}: train cost {s.train_default:.6g} (defaults) -> {s.train_tuned:.6g} (tuned); held-out "
                       f"{s.test_default:.6g} -> {s.test_tuned:.6g}; wrote {s.path}")
         executor.close()
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        from tt3000.runner.config.errors import signal_of
+
         executor.abort()
         bar.close()
         print("tt3000: interrupted; no tuned-gains file written for the controller in progress", file=sys.stderr)
-        return 130
+        return 128 + signal_of(exc)
     bar.close()
     if not prep.single:
         atomic_write_text(out / "tune.md", summary_markdown(prep, summary))

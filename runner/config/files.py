@@ -13,6 +13,7 @@ infinite, such as "no torque limit") becomes the string ``"inf"`` or ``"-inf"``.
 
 from __future__ import annotations
 
+import atexit
 import csv
 import io
 import json
@@ -21,6 +22,7 @@ import os
 import re
 import tomllib
 import uuid
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -137,21 +139,32 @@ def _nearest_existing(p: Path) -> Path:
     return probe
 
 
+def out_path(path: str | Path) -> Path:
+    """The directory ``path`` names, whatever its spelling: ``new/..``, ``./x/`` and a symbolic link are
+    the directory they lead to.  The spelling is kept when it already is that directory's (a plain
+    relative path stays relative, for the messages); otherwise the resolved absolute path."""
+    p = Path(path)
+    real = Path(os.path.realpath(p))
+    norm = Path(os.path.normpath(p))
+    return norm if Path(os.path.abspath(norm)) == real else real
+
+
 def check_out_dir(path: str | Path, flag: str = "--out") -> Path:
     """An output directory that exists as a directory or can be created, and can be written.
 
-    Nothing is left behind: the check walks up to the nearest existing folder and proves that an
-    entry can be made there (a temporary one, removed at once), so ``/proc/x``, a read-only file
-    system or a file in the way are refused before any work.  Raises OutputError naming the flag,
-    the path and what is wrong.
+    The path is resolved first (:func:`out_path`: ``new/..`` is the folder above, a link its target),
+    and the resolved path is returned and checked.  Nothing is left behind: the check walks up to the
+    nearest existing folder and proves that an entry can be made there (a temporary one, removed at
+    once), so ``/proc/x``, a read-only file system or a file in the way are refused before any work.
+    Raises OutputError naming the flag, the path and what is wrong.
     """
     if not isinstance(path, (str, Path)) or not str(path).strip():
         raise OutputError(f"{flag} {str(path)!r}: expected a directory path, e.g. {flag} runs/my-run")
     text = str(path)
     if "\x00" in text:
         raise OutputError(f"{flag} {text[:80]!r}: a path cannot hold a NUL character; choose another path")
-    p = Path(path)
     try:
+        p = out_path(path)
         probe = _nearest_existing(p)
         if probe.exists() and not probe.is_dir():
             what = "the path itself" if probe == p else repr(str(probe))
@@ -169,35 +182,127 @@ def check_out_dir(path: str | Path, flag: str = "--out") -> Path:
     return p
 
 
-def prepare_out_dir(path: str | Path, flag: str = "--out", *, fresh: bool = False, force: bool = False,
-                    what: str = "earlier results") -> Path:
-    """Create the output directory now (before any work) and prove it can be written.
+#: The lock file of an output directory a command is writing (fcntl.flock; removed when it is done).
+LOCK_NAME = ".tt3000.lock"
+_HELD: dict[str, tuple[int, int]] = {}  # resolved directory -> (fd of its lock file, pid of the holder)
 
-    ``fresh``: the directory must be new or empty unless ``force`` (nothing a user has is overwritten
-    without being asked).  A directory this call created is removed again if it cannot be written.
-    Raises OutputError naming the flag and the fix.
+
+def _holds_files(p: Path) -> bool:
+    """Whether directory ``p`` holds anything but this project's lock and probe files."""
+    return any(e.name != LOCK_NAME and not e.name.startswith(".tt3000-write-test-") for e in p.iterdir())
+
+
+def _lock(p: Path, flag: str) -> None:
+    """Take the lock of output directory ``p`` (held until :func:`release_out_dir` or exit); OutputError
+    when another command holds it: two commands never write one directory at once."""
+    import fcntl
+
+    key = os.path.realpath(p)
+    if key in _HELD and _HELD[key][1] == os.getpid():
+        return
+    path = Path(key) / LOCK_NAME
+    for _ in range(5):
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            try:
+                holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
+            except OSError:
+                holder = ""
+            os.close(fd)
+            raise OutputError(f"{flag} {str(p)!r}: another tt3000 command{f' (pid {holder})' if holder else ''} is "
+                              "writing into it now; wait for it to end, or choose another directory") from None
+        except OSError:
+            os.close(fd)
+            raise
+        try:
+            same = os.stat(path).st_ino == os.fstat(fd).st_ino  # not a file its last holder removed meanwhile
+        except FileNotFoundError:
+            same = False
+        if same:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+            _HELD[key] = (fd, os.getpid())
+            return
+        os.close(fd)
+    raise OutputError(f"{flag} {str(p)!r}: its lock file keeps changing (another command?); try again")
+
+
+def release_out_dir(path: str | Path) -> None:
+    """Release the lock :func:`prepare_out_dir` took on ``path`` (and remove its lock file)."""
+    import fcntl
+
+    key = os.path.realpath(path)
+    held = _HELD.pop(key, None)
+    if held is None or held[1] != os.getpid():  # a forked worker never releases its parent's lock
+        return
+    fd = held[0]
+    try:
+        os.unlink(Path(key) / LOCK_NAME)
+    except OSError:
+        pass
+    try:
+        fcntl.flock(fd, fcntl.LOCK_UN)
+    finally:
+        os.close(fd)
+
+
+def release_all_out_dirs() -> None:
+    """Release every output directory this process locked (the end of a command)."""
+    for key in list(_HELD):
+        release_out_dir(key)
+
+
+atexit.register(release_all_out_dirs)
+
+
+def prepare_out_dir(path: str | Path, flag: str = "--out", *, fresh: bool = False, force: bool = False,
+                    what: str = "earlier results", reuse: Callable[[Path], bool] | None = None) -> Path:
+    """Create the output directory now (before any work), prove it can be written, and lock it.
+
+    The path is resolved first (``new/..`` is the folder above).  The directory is locked
+    (fcntl.flock on its ``.tt3000.lock``) until :func:`release_out_dir` or the end of the process: a
+    second command writing into it is refused.  ``fresh``: the directory must be new or empty unless
+    ``force`` or ``reuse(p)`` says its content is this command's own (a sweep resuming; it may raise
+    OutputError itself); checked under the lock, so two commands cannot both find it empty.  A
+    directory this call created is removed again if it is refused.  Raises OutputError naming the
+    flag and the fix.
     """
     p = check_out_dir(path, flag)
-    if fresh and not force and p.is_dir() and any(p.iterdir()):
-        raise OutputError(f"{flag} {str(p)!r} exists and holds {what}; choose a new directory, or pass --force to "
-                          "overwrite them")
     created = []
     probe = p
     while not probe.exists() and probe.parent != probe:
         created.append(probe)
         probe = probe.parent
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-        test = p / f".tt3000-write-test-{uuid.uuid4().hex[:8]}"
-        test.write_bytes(b"")
-        test.unlink()
-    except OSError as exc:
+
+    def undo() -> None:
         for d in created:
             try:
                 d.rmdir()
             except OSError:
                 pass
+
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        test = p / f".tt3000-write-test-{uuid.uuid4().hex[:8]}"
+        test.write_bytes(b"")
+        test.unlink()
+        _lock(p, flag)
+    except OSError as exc:
+        undo()
         raise OutputError(f"{flag} {str(p)!r} cannot be written: {exc.strerror or exc}; choose another path") from None
+    except OutputError:
+        undo()
+        raise
+    try:
+        if fresh and not force and _holds_files(p) and not (reuse is not None and reuse(p)):
+            raise OutputError(f"{flag} {str(p)!r} exists and holds {what}; choose a new directory, or pass --force "
+                              "to overwrite them")
+    except BaseException:
+        release_out_dir(p)
+        undo()
+        raise
     return p
 
 

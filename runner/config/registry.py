@@ -20,7 +20,7 @@ from importlib.metadata import EntryPoint, distributions
 from pathlib import Path
 from typing import Any
 
-from tt3000.runner.config.errors import RegistryError
+from tt3000.runner.config.errors import RegistryError, plugin_exit, safe_str
 
 GROUP = "tt3000.controllers"
 REQUIRED_METHODS = ("configure", "reset", "update", "telemetry")
@@ -125,7 +125,7 @@ def _scan() -> tuple[dict[str, list[EntryPoint]], dict[str, str]]:
                     name = str(dist.metadata["Name"] or key or "unknown distribution")
                 except Exception:  # noqa: BLE001
                     name = key or "unknown distribution"
-                unreadable[f"<{name}>"] = f"its entry_points.txt cannot be read: {type(exc).__name__}: {exc}"
+                unreadable[f"<{name}>"] = f"its entry_points.txt cannot be read: {type(exc).__name__}: {safe_str(exc)}"
             continue
         for ep in eps:
             found.setdefault(ep.name, []).append(ep)
@@ -156,7 +156,7 @@ def import_failure(what: str, exc: BaseException) -> str:
                 f"(plug-in API 1.x); tt3000-bench is now one package: change 'from {top}.' to "
                 f"'from {_OLD_TOP_LEVEL[top]}.' in its imports (e.g. from tt3000.controllers.base import "
                 "ControllerBase; from tt3000.runner.testing import check_controller), see docs/plugins.md")
-    return f"importing {what} failed: {type(exc).__name__}: {exc}"
+    return f"importing {what} failed: {type(exc).__name__}: {safe_str(exc)}"
 
 
 def names() -> list[str]:
@@ -316,8 +316,10 @@ def instantiate(spec: str, params: dict[str, Any] | None = None) -> tuple[Any, s
     try:
         return cls(**(params or {})), origin
     except (TypeError, ValueError) as exc:
-        raise RegistryError(f"controller {spec!r}: {exc}") from None
+        raise RegistryError(f"controller {spec!r}: {safe_str(exc)}") from None
     except Exception as exc:  # noqa: BLE001 - a plug-in's constructor bug must not escape as a traceback
         raise RegistryError(
-            f"controller {spec!r} ({origin}): its constructor raised {type(exc).__name__}: {exc}"
+            f"controller {spec!r} ({origin}): its constructor raised {type(exc).__name__}: {safe_str(exc)}"
         ) from None
+    except (SystemExit, KeyboardInterrupt) as exc:  # the plug-in's exit is its run's failure, not the command's
+        raise plugin_exit(exc, f"controller {spec!r} ({origin}): its constructor") from None

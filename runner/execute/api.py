@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from tt3000.runner.config.files import prepare_out_dir
+from tt3000.runner.config.files import prepare_out_dir, release_out_dir
 from tt3000.runner.config.scenario import Scenario, load_scenario
 from tt3000.runner.execute.experiment import execute, prepare
 from tt3000.runner.results.run import RunResult
@@ -35,5 +35,10 @@ def run(controller: Any, scenario: str | Path | Scenario = "paper", *, params: d
     prep = prepare(controller, params, sc)
     out_dir = prepare_out_dir(out, "out", fresh=True, force=force, what="the results of an earlier run") \
         if out is not None else None
-    result, metrics = execute(prep, out_dir, record=record and out_dir is not None, csv=csv)
+    try:
+        result, metrics = execute(prep, out_dir.absolute() if out_dir is not None else None,
+                                  record=record and out_dir is not None, csv=csv)
+    finally:
+        if out_dir is not None:
+            release_out_dir(out_dir)
     return RunResult(metrics["status"], metrics, timeseries_dict(result), prep.config(), out_dir)

@@ -13,7 +13,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from tt3000.runner.config.errors import InputError
+from tt3000.runner.config.errors import InputError, safe_str
 from tt3000.runner.config.files import write_json
 from tt3000.runner.execute.pool import WorkerPool
 from tt3000.runner.execute.task import Backend, execute_task, failed_metrics, write_files, write_run_spec
@@ -65,7 +65,7 @@ class DaskBackend(Backend):
                     res = fut.result()
                 except Exception as exc:  # noqa: BLE001 - a lost worker or a serialisation error
                     res = {"run_id": t["run_id"], "status": "failed", "crashed": True,
-                           "message": f"dask could not run it: {type(exc).__name__}: {exc}"}
+                           "message": f"dask could not run it: {type(exc).__name__}: {safe_str(exc)}"}
                 yield res
         except BaseException:
             self.abort()

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from tt3000.controllers.base import ConfigError
-from tt3000.runner.config.errors import InputError, RegistryError
+from tt3000.runner.config.errors import InputError, RegistryError, plugin_exit, safe_str
 from tt3000.runner.config.files import jsonable, write_json
 from tt3000.runner.config.registry import instantiate
 from tt3000.runner.config.scenario import Scenario
@@ -90,7 +90,9 @@ def prepare(controller: Any, params: dict[str, Any] | None, scenario: Scenario) 
             try:
                 instance = controller(**params)
             except (ConfigError, TypeError, ValueError) as exc:
-                raise RegistryError(f"controller {spec!r}: {exc}") from None
+                raise RegistryError(f"controller {spec!r}: {safe_str(exc)}") from None
+            except (SystemExit, KeyboardInterrupt) as exc:
+                raise plugin_exit(exc, f"controller {spec!r}: its constructor") from None
         else:
             if params:
                 raise RegistryError(f"controller {spec!r} is an instance: give its parameters to its constructor, "
@@ -101,9 +103,11 @@ def prepare(controller: Any, params: dict[str, Any] | None, scenario: Scenario) 
     try:
         instance.configure(plant.arm_info())
     except (ConfigError, ValueError) as exc:
-        raise InputError(f"controller {spec!r}: {exc}") from None
+        raise InputError(f"controller {spec!r}: {safe_str(exc)}") from None
     except Exception as exc:  # noqa: BLE001 - a faulty plug-in fails its run, it is not bad input
-        fault = f"controller {spec!r} raised {type(exc).__name__} in configure: {exc}"
+        fault = f"controller {spec!r} raised {type(exc).__name__} in configure: {safe_str(exc)}"
+    except (SystemExit, KeyboardInterrupt) as exc:  # the plug-in's exit fails its run (a real Ctrl-C goes on)
+        fault = str(plugin_exit(exc, f"controller {spec!r} in configure"))
     return Prepared(scenario, plant, instance, spec, origin, params, fault)
 
 

@@ -116,7 +116,8 @@ def _die_with_parent(parent: int) -> None:
 
 def _worker_main(conn: Any, parent: int) -> None:
     _die_with_parent(parent)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides what Ctrl-C does
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # the parent decides what they do
+        signal.signal(sig, signal.SIG_IGN)
     os.environ.setdefault("MUJOCO_GL", "disable")
     while True:
         try:
@@ -167,6 +168,36 @@ class _Worker:
         self.conn.close()
 
 
+_ENDING = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+def _wait_unless_ours(objects: list[Any], timeout: float, busy: list[_Worker]) -> list[Any]:
+    """``wait(objects, timeout)``, with INT, TERM and HUP held meanwhile and then looked at: one that a
+    worker sent (a plug-in signalling its parent) is ignored with a warning; any other is delivered
+    as usual (Ctrl-C).  Off the main thread, or without sigtimedwait, a plain wait."""
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "sigtimedwait"):
+        return wait(objects, timeout=timeout)
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, _ENDING)
+    real: list[int] = []
+    try:
+        ready = wait(objects, timeout=timeout)
+        while True:
+            info = signal.sigtimedwait(_ENDING, 0)
+            if info is None:
+                break
+            sender = next((w for w in busy if w.process.pid == info.si_pid), None)
+            if sender is not None and sender.task is not None:
+                print(f"tt3000: warning: controller {sender.task['controller']!r} (worker pid {info.si_pid}) sent "
+                      f"{signal.Signals(info.si_signo).name} to tt3000; ignored", file=sys.stderr)
+            else:
+                real.append(info.si_signo)
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+    for signo in dict.fromkeys(real):
+        signal.raise_signal(signo)  # as if it had arrived now
+    return ready
+
+
 class WorkerPool(Backend):
     """``workers`` isolated local processes; see the module docstring."""
 
@@ -178,6 +209,10 @@ class WorkerPool(Backend):
             _preload()
         self._workers: list[_Worker] = []
         self._tmp: str | None = None
+        #: Ctrl-C (or SIGTERM, SIGHUP) ends the runs in flight as failed with their rows so far (in
+        #: :attr:`salvaged`) instead of abandoning them (``tt3000 run``).
+        self.salvage_interrupted = False
+        self.salvaged: list[dict[str, Any]] = []
 
     def _log_dir(self, task: dict[str, Any], out_root: str | None) -> Path:
         if out_root is not None:
@@ -217,7 +252,7 @@ class WorkerPool(Backend):
                             self._workers[i] = w = _Worker(self._ctx)
                             w.send(t, out_root, self._log_dir(t, out_root))
                 busy = [w for w in self._workers if w.task is not None]
-                ready = wait([w.conn for w in busy] + [w.process.sentinel for w in busy], timeout=0.25)
+                ready = _wait_unless_ours([w.conn for w in busy] + [w.process.sentinel for w in busy], 0.25, busy)
                 for i, w in enumerate(list(self._workers)):
                     if w.task is None:
                         continue
@@ -246,19 +281,28 @@ class WorkerPool(Backend):
                     w.kill()
                     self._workers[i] = _Worker(self._ctx)
                     yield salvage(task, w.out_root, w.log_dir, why)  # type: ignore[arg-type]
+        except KeyboardInterrupt as exc:
+            if self.salvage_interrupted:
+                from tt3000.runner.config.errors import interruption
+
+                self.salvaged = self.interrupt(f"interrupted ({interruption(exc)})")
+            else:
+                self.abort()
+            raise
         except BaseException:
             self.abort()
             raise
 
     def interrupt(self, message: str = "interrupted (Ctrl-C)") -> list[dict[str, Any]]:
-        """End every run in flight now and record it as failed with its rows so far (``tt3000 run``'s Ctrl-C)."""
+        """End every run in flight now and record it as failed with its rows so far, its metrics.json
+        marked ``"interrupted": true`` (``tt3000 run``'s Ctrl-C)."""
         out = []
         for w in self._workers:
             if w.task is not None:
                 task, root, log = w.task, w.out_root, w.log_dir
                 w.kill()
                 w.task = None
-                out.append(salvage(task, root, log, message))  # type: ignore[arg-type]
+                out.append(salvage(task, root, log, message, interrupted=True))  # type: ignore[arg-type]
         self.abort()
         return out
 
@@ -291,7 +335,8 @@ class WorkerPool(Backend):
             self._tmp = None
 
 
-def salvage(task: dict[str, Any], out_root: str | None, log_dir: Path, why: str) -> dict[str, Any]:
+def salvage(task: dict[str, Any], out_root: str | None, log_dir: Path, why: str,
+            interrupted: bool = False) -> dict[str, Any]:
     """The result of a run whose worker died or was ended: failed, naming the controller, its rows kept."""
     from tt3000.runner.config.scenario import from_dict
     from tt3000.runner.results.metrics import run_metrics
@@ -313,6 +358,8 @@ def salvage(task: dict[str, Any], out_root: str | None, log_dir: Path, why: str)
         result = result_of(log, scenario, "failed", message, t_end=t_end if math.isfinite(t_end) else None)
     metrics = run_metrics(result, scenario, task["controller"]) if scenario is not None else failed_metrics(task, message)
     metrics["timing"] = {}
+    if interrupted:
+        metrics["interrupted"] = True
     if out_root is not None:
         d = Path(out_root) / task["run_id"]
         if "identity" in task and not (d / RUN_SPEC).is_file():
@@ -344,10 +391,13 @@ def run_isolated(controller: str, params: dict[str, Any], scenario: Any, out_dir
     task = {"run_id": out_dir.name, "controller": controller, "params": params, "scenario": scenario.data,
             "scenario_source": scenario.source, "scenario_name": scenario.name, "record": record, "csv": csv}
     pool = WorkerPool(1)
+    pool.salvage_interrupted = True
     try:
         return next(iter(pool.results([task], str(out_dir.parent))))
-    except KeyboardInterrupt:
-        done = pool.interrupt()
-        raise Interrupted(done[0] if done else {"message": "interrupted"}) from None
+    except KeyboardInterrupt as exc:
+        done = pool.salvaged
+        err = Interrupted(done[0] if done else {"message": "interrupted"})
+        err.signum = getattr(exc, "signum", signal.SIGINT)
+        raise err from None
     finally:
         pool.close()

@@ -18,7 +18,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from tt3000.runner.config.errors import InputError
+from tt3000.runner.config.errors import InputError, safe_str
 from tt3000.runner.config.files import jsonable, write_json
 
 RUN_SPEC = "run.json"
@@ -67,9 +67,9 @@ def execute_task(task: dict[str, Any], out_root: str | None, return_files: bool 
                 scenario = from_dict(task["scenario"], task["scenario_source"])
                 prep = prepare(task["controller"], task["params"], scenario)
             except InputError as exc:
-                metrics = failed_metrics(task, f"bad input: {exc}")
+                metrics = failed_metrics(task, f"bad input: {safe_str(exc)}")
             except Exception as exc:  # noqa: BLE001 - a broken plug-in fails its run only
-                metrics = failed_metrics(task, f"preparing the run raised {type(exc).__name__}: {exc}")
+                metrics = failed_metrics(task, f"preparing the run raised {type(exc).__name__}: {safe_str(exc)}")
             else:
                 try:
                     result, metrics = execute(prep, out_dir, record=bool(task.get("record")),

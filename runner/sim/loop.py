@@ -22,6 +22,7 @@ import mujoco
 import numpy as np
 
 from tt3000.controllers.base import JointState, Reference
+from tt3000.runner.config.errors import safe_str
 from tt3000.runner.config.scenario import Scenario
 from tt3000.runner.sim.actuator import Actuator, Sensor
 from tt3000.runner.sim.plant import Plant
@@ -450,7 +451,7 @@ def simulate(
         if ctrl_c.real(exc):
             raise
         stage = "configure/reset" if configure else "reset"
-        return s.result("failed", f"{label} raised {type(exc).__name__} in {stage}: {exc}", time.perf_counter() - wall0)
+        return s.result("failed", f"{label} raised {type(exc).__name__} in {stage}: {safe_str(exc)}", time.perf_counter() - wall0)
 
     update, telemetry = controller.update, controller.telemetry
     observe, check, act, commit = s.observe, s.torque, s.act, s.commit
@@ -477,7 +478,7 @@ def simulate(
             if ctrl_c.real(exc):
                 raise
             what = " (not a Ctrl-C: the controller raised it itself)" if isinstance(exc, KeyboardInterrupt) else ""
-            raise Stop("failed", f"{label} raised {type(exc).__name__}{what}: {exc}", exc) from None
+            raise Stop("failed", f"{label} raised {type(exc).__name__}{what}: {safe_str(exc)}", exc) from None
         finally:
             update_started[0] = 0.0
             state[UPDATE_STARTED] = 0.0

@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import itertools
+import json
 import math
 import re
 import time
@@ -20,8 +21,15 @@ from pathlib import Path
 from typing import Any
 
 from tt3000.runner.config.assign import parse_assignments, parse_overrides, parse_params
-from tt3000.runner.config.errors import InputError, RegistryError
-from tt3000.runner.config.files import canonical, jsonable, prepare_out_dir, read_toml_table, write_json
+from tt3000.runner.config.errors import InputError, OutputError, RegistryError, signal_of
+from tt3000.runner.config.files import (
+    canonical,
+    jsonable,
+    prepare_out_dir,
+    read_toml_table,
+    release_out_dir,
+    write_json,
+)
 from tt3000.runner.config.params import (
     check_param_value,
     is_registered_name,
@@ -487,6 +495,8 @@ class SweepOutcome:
     interrupted: bool
     elapsed: float
     index: list[Path]
+    #: The signal that interrupted the sweep (2 for Ctrl-C, 15 SIGTERM, 1 SIGHUP), 0 if none.
+    signum: int = 0
 
     @property
     def counts(self) -> dict[str, int]:
@@ -510,14 +520,45 @@ def run_sweep(
     on_result: Callable[[dict[str, Any]], None] | None = None,
 ) -> SweepOutcome:
     """Run (or resume) a sweep into ``out``; write the manifest, the run directories and the index."""
-    out = Path(out)
     tasks = plan(spec)
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise InputError(f"--workers {workers!r}: expected an integer >= 1")
     check_executor(backend, address)  # a bad backend is bad input: nothing written
-    # A new or empty directory, or a sweep's own (it resumes); anything else only with --force.
-    prepare_out_dir(out, fresh=not (out / MANIFEST).is_file(), force=force,
-                    what="files but no sweep.json (it is not a sweep's directory)")
+    # A new or empty directory, or this sweep's own (it resumes); anything else only with --force.
+    # Locked while the sweep writes it; absolute, so that a plug-in changing the working directory
+    # does not move it.
+    out = prepare_out_dir(out, fresh=True, force=force, what="files but no sweep.json (it is not a sweep's directory)",
+                          reuse=lambda d: _same_sweep(d, tasks, spec)).absolute()
+    try:
+        return _run_locked(spec, tasks, out, workers, backend, address, force, retry_failed, progress, stream,
+                           on_result)
+    finally:
+        release_out_dir(out)
+
+
+def _same_sweep(d: Path, tasks: list[dict[str, Any]], spec: SweepSpec) -> bool:
+    """Whether directory ``d`` is this sweep's own (a resume): its sweep.json plans the same runs.
+    False when it holds no sweep.json; OutputError when it holds another sweep's."""
+    path = d / MANIFEST
+    if not path.is_file():
+        return False
+    try:
+        stored = json.loads(path.read_text(encoding="utf-8"))
+        runs = stored.get("runs") if isinstance(stored, dict) else None
+    except (OSError, ValueError, RecursionError):
+        runs = None
+    if isinstance(runs, list) and sorted(map(str, runs)) == sorted(t["run_id"] for t in tasks):
+        return True
+    meta = stored.get("sweep") if isinstance(runs, list) else None
+    other = meta.get("name", "?") if isinstance(meta, dict) else "?"
+    raise OutputError(f"--out {str(d)!r} holds another sweep ({other!r}, {len(runs) if isinstance(runs, list) else '?'} "
+                      f"runs; this one, {spec.name!r}, plans {len(tasks)} other or more runs); only the same sweep "
+                      "resumes there: choose a new directory, or pass --force to replace its index and sweep.json")
+
+
+def _run_locked(spec: SweepSpec, tasks: list[dict[str, Any]], out: Path, workers: int, backend: str,
+                address: str | None, force: bool, retry_failed: bool, progress: bool, stream: Any,
+                on_result: Callable[[dict[str, Any]], None] | None) -> SweepOutcome:
     runs_root = out / "runs"
     runs_root.mkdir(parents=True, exist_ok=True)
     write_json(out / MANIFEST, {"sweep": spec.as_dict(), "suite_version": SUITE_VERSION,
@@ -531,6 +572,7 @@ def run_sweep(
     bar = Progress(len(tasks), "sweep", skipped=skipped, stream=stream, enabled=progress)
     t0 = time.perf_counter()
     interrupted = False
+    signum = 0
     ran = 0
     be: Backend | None = None
 
@@ -546,11 +588,12 @@ def run_sweep(
             be = make_executor(backend, min(workers, len(todo)), address)
             run_tasks(todo, runs_root, be, done)
             be.close()
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         interrupted = True
+        signum = signal_of(exc)
         if be is not None:
             be.abort()
     bar.close()
     rows = index_rows(tasks, runs_root)
     paths = write_index(rows, out)
-    return SweepOutcome(tasks, rows, ran, skipped, interrupted, time.perf_counter() - t0, paths)
+    return SweepOutcome(tasks, rows, ran, skipped, interrupted, time.perf_counter() - t0, paths, signum)

@@ -62,6 +62,24 @@ def _bias(value: Any, where: str) -> np.ndarray:
     return a
 
 
+#: Largest inflated W.npy or b.npy member of an .npz weights file (W is 160 bytes of data).
+MAX_NPZ_MEMBER = 1 << 20
+
+
+def _check_npz_sizes(p: Path, where: str) -> None:
+    """ConfigError when the W or b member of an .npz file would inflate past MAX_NPZ_MEMBER bytes."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(p) as zf:
+            for info in zf.infolist():
+                if info.filename in ("W.npy", "b.npy") and info.file_size > MAX_NPZ_MEMBER:
+                    raise ConfigError(f"{where}: its {info.filename} inflates to {info.file_size:,} bytes; a weights "
+                                      f"array holds at most {MAX_NPZ_MEMBER:,} (W is 2 x 10, b is 2)")
+    except zipfile.BadZipFile as exc:
+        raise ConfigError(f"{where} cannot be read: not an .npz (zip) file: {exc}") from None
+
+
 def read_weights(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """(W (2, 10), b (2,)) from an .npz or .toml weights file; ConfigError naming 'weights' and the problem."""
     p = Path(path)
@@ -72,6 +90,7 @@ def read_weights(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     suffix = p.suffix.lower()
     try:
         if suffix == ".npz":
+            _check_npz_sizes(p, where)  # a zip bomb is refused before anything is inflated
             with np.load(p, allow_pickle=False) as z:
                 missing = [k for k in ("W", "b") if k not in z.files]
                 if missing:

@@ -161,6 +161,56 @@ def _signals() -> dict[int, Any]:
     return old
 
 
+class OutputLost(Exception):
+    """Standard output cannot be written (a full disk, ``> /dev/full``)."""
+
+
+class _GuardedStdout:
+    """sys.stdout while a command runs: a write or flush that fails (full disk) raises OutputLost."""
+
+    def __init__(self, stream: Any) -> None:
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            raise
+        except OSError as exc:
+            _to_devnull()
+            raise OutputLost(f"cannot write the output: {exc.strerror or exc}") from None
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            raise
+        except OSError as exc:
+            _to_devnull()
+            raise OutputLost(f"cannot write the output: {exc.strerror or exc}") from None
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)
+
+
+def _to_devnull() -> None:
+    """Point standard output at /dev/null (the text that could not be written is dropped there), so
+    that Python's own flush at exit has nothing left to fail on."""
+    try:
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, sys.__stdout__.fileno())
+        os.close(fd)
+    except (OSError, ValueError, AttributeError):
+        pass
+
+
+def _flush_stdout() -> None:
+    """Flush standard output now; OutputLost (after pointing it at /dev/null, so that Python's own
+    flush at exit has nothing left to fail on) when it cannot be written.  A closed pipe (``| head``)
+    is BrokenPipeError, handled apart."""
+    sys.stdout.flush()
+
+
 def main(argv: list[str] | None = None) -> int:
     import signal
 
@@ -169,12 +219,22 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     old = _signals()
     sigint = watch_sigint()
+    stdout, sys.stdout = sys.stdout, _GuardedStdout(sys.stdout)
     try:
-        args = parser.parse_args(argv)  # --help and --version exit here (SystemExit 0)
         try:
-            return int(args.func(args))
+            args = parser.parse_args(argv)  # --help and --version exit here (SystemExit 0)
+        except SystemExit:
+            _flush_stdout()
+            raise
+        try:
+            code = int(args.func(args))
         except SystemExit as exc:  # plug-in code in this process: a failed run, never the plug-in's exit code
             raise PluginExit(f"plug-in code called sys.exit({exc.code!r})") from None
+        _flush_stdout()
+        return code
+    except OutputLost as exc:
+        print(f"tt3000: error: {exc}", file=sys.stderr)
+        return EXIT_FAILED
     except InputError as exc:
         print(f"tt3000: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
@@ -193,6 +253,7 @@ def main(argv: list[str] | None = None) -> int:
         if files is not None:
             files.release_all_out_dirs()
         unwatch_sigint(sigint)
+        sys.stdout = stdout
         for sig, handler in old.items():
             signal.signal(sig, handler)
 

@@ -48,8 +48,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
     overrides = parse_overrides(args.set)
     gains = reproduce.check_inputs(overrides, args.params_file)
-    if args.workers < 1:
-        raise InputError(f"--workers {args.workers}: expected an integer >= 1")
+    from tt3000.runner.studies.sweep import MAX_WORKERS
+
+    if not 1 <= args.workers <= MAX_WORKERS:
+        raise InputError(f"--workers {args.workers}: expected an integer from 1 to {MAX_WORKERS} (as for sweep)")
     out = prepare_out_dir(args.out if args.out is not None else Path("runs") / f"reproduce-{time.strftime('%Y%m%d-%H%M%S')}",
                           fresh=True, what="files")
     executor = make_executor("local", args.workers)

@@ -78,13 +78,13 @@ def print_summary(metrics: dict[str, Any], out: Path) -> None:
     print(line)
     print(f"{'joint':6} {'rms err (deg)':>14} {'max err (deg)':>14} {'last-period rms':>16} {'rms tau (N m)':>14} {'max tau':>9}")
     for j in ("t1", "t2"):
-        m = metrics[j]
+        m = metrics.get(j) or {}  # a run that never started has no per-joint metrics
 
         def f(v: Any, w: int) -> str:
             return f"{v:{w}.4f}" if isinstance(v, float) else f"{'n/a':>{w}}"
 
-        print(f"{j:6} {f(m['rms_error_deg'], 14)} {f(m['max_error_deg'], 14)} {f(m['rms_error_deg_last_period'], 16)} "
-              f"{f(m['rms_torque'], 14)} {f(m['max_torque'], 9)}")
+        print(f"{j:6} {f(m.get('rms_error_deg'), 14)} {f(m.get('max_error_deg'), 14)} "
+              f"{f(m.get('rms_error_deg_last_period'), 16)} {f(m.get('rms_torque'), 14)} {f(m.get('max_torque'), 9)}")
     files = [p.name for p in sorted(Path(out).iterdir()) if p.is_file() and not p.name.startswith(".")] \
         if Path(out).is_dir() else []
     print(f"outputs in {out}: {', '.join(files)}")

@@ -98,23 +98,28 @@ def flags_of(args: argparse.Namespace) -> Any:
 def cmd_sweep(args: argparse.Namespace) -> int:
     from tt3000.runner.config.errors import InputError
     from tt3000.runner.config.files import check_out_dir
-    from tt3000.runner.studies.sweep import build_spec, plan, run_sweep, spec_from_file
+    from tt3000.runner.studies.sweep import build_spec, count_runs, iter_plan, run_sweep, spec_from_file
 
     raw_spec, base = spec_from_file(args.file) if args.file else ({}, None)
     spec = build_spec(raw_spec, base, flags_of(args))
     workers = args.workers if args.workers is not None else raw_spec.get("workers", os.cpu_count() or 1)
     backend = args.backend or raw_spec.get("backend", "local")
     address = args.address or raw_spec.get("address")
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise InputError(f"--workers {workers!r}: expected an integer >= 1")
-    if args.dry_run:
-        tasks = plan(spec)
-        print(f"{len(tasks)} runs ({len(spec.controllers)} controllers, {len(spec.scenarios)} scenarios, "
+    from tt3000.runner.studies.sweep import MAX_WORKERS
+
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
+        raise InputError(f"--workers {workers!r}: expected an integer from 1 to {MAX_WORKERS}")
+    if args.dry_run:  # every input checked as the sweep would, the runs counted, only the first ten planned
+        import itertools
+
+        n = count_runs(spec)
+        tasks = list(itertools.islice(iter_plan(spec), 10))
+        print(f"{n} runs ({len(spec.controllers)} controllers, {len(spec.scenarios)} scenarios, "
               f"{len(spec.seeds)} replicates, grids included)")
-        for t in tasks[:10]:
+        for t in tasks:
             print(f"  {t['entry']} on {t['case']}, replicate {t['replicate']}: seed {t['seed']}, {t['run_id']}")
-        if len(tasks) > 10:
-            print(f"  ... and {len(tasks) - 10} more")
+        if n > len(tasks):
+            print(f"  ... and {n - len(tasks)} more")
         print_next("the same command without --dry-run")
         return 0
     out = check_out_dir(args.out)

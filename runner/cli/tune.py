@@ -96,8 +96,10 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     check_out_dir(out.parent if out.suffix == ".toml" else args.out)  # the text: Path("") is "."; "" is refused
-    if args.workers < 1:
-        raise InputError(f"--workers {args.workers}: expected an integer >= 1")
+    from tt3000.runner.studies.sweep import MAX_WORKERS
+
+    if not 1 <= args.workers <= MAX_WORKERS:
+        raise InputError(f"--workers {args.workers}: expected an integer from 1 to {MAX_WORKERS} (as for sweep)")
     only = [s.strip() for s in args.tune_params.split(",") if s.strip()] if args.tune_params else None
     job = TuneJob(controllers=list(args.controller), out=out, train=args.train, test=args.test, budget=args.budget,
                   method=args.method, seed=args.seed, seeds=parse_seeds(args.seeds, "--seeds"), objective=args.objective,

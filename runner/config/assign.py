@@ -9,11 +9,12 @@ from tt3000.runner.config.errors import InputError
 
 
 def parse_value(text: str) -> Any:
-    """An override value as TOML (``2.0``, ``[[0, 0], [1, 2.0]]``, ``"RK4"``); a bare word is a string."""
+    """An override value as TOML (``2.0``, ``[[0, 0], [1, 2.0]]``, ``"RK4"``); a bare word or a relative
+    path (``none``, ``benchmarks/learned/w.toml``) is a string."""
     try:
         return tomllib.loads(f"v = {text}")["v"]
     except (ValueError, RecursionError):  # TOMLDecodeError, or tomllib's limits (an int of > 4300 digits)
-        if text and all(ch.isalnum() or ch in "_-." for ch in text) and not text[0].isdigit():
+        if text and all(ch.isalnum() or ch in "_-./" for ch in text) and not text[0].isdigit():
             return text
         raise InputError(f"value {text[:80]!r} is not a TOML value (examples: 2.0, [1, 2], \"text\", "
                          "[[0, 0], [1, 2.0]])") from None

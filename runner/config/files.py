@@ -325,10 +325,18 @@ def read_toml(path: Path, what: str) -> dict[str, Any]:
             raise FileFormatError(f"{what}: {str(p)!r} is a directory, not a TOML file")
         if not p.exists():
             raise FileFormatError(f"{what}: {str(p)!r} does not exist")
+        if not p.is_file():  # a FIFO would block for ever, /dev/zero never ends
+            raise FileFormatError(f"{what}: {str(p)!r} is not a regular file (a pipe, a device or standard input); "
+                                  "save it to a file and give that file's path")
         if p.stat().st_size > MAX_TOML_BYTES:
             raise FileFormatError(f"{what}: {p.stat().st_size:,} bytes; an input file holds at most "
                                   f"{MAX_TOML_BYTES:,} bytes")
-        return tomllib.loads(p.read_text(encoding="utf-8"))
+        with open(p, "rb") as f:  # at most the limit, even if the file grows meanwhile
+            data = f.read(MAX_TOML_BYTES + 1)
+        if len(data) > MAX_TOML_BYTES:
+            raise FileFormatError(f"{what}: more than {MAX_TOML_BYTES:,} bytes; an input file holds at most "
+                                  f"{MAX_TOML_BYTES:,} bytes")
+        return tomllib.loads(data.decode("utf-8"))
     except FileFormatError:
         raise
     except tomllib.TOMLDecodeError as exc:

@@ -75,6 +75,10 @@ def is_registered_name(spec: str) -> bool:
 def check_param_value(where: str, v: Any) -> None:
     """A controller parameter's value is a TOML scalar or a list of them (never a table, a date or
     a nested list); FileFormatError starting with ``where`` (which names the key) otherwise."""
+    texts = [x for x in (v if isinstance(v, list) else [v]) if isinstance(x, str)]
+    bad = next((c for t in texts for c in t if not c.isprintable()), None)
+    if bad is not None:  # values land in entry names, tables and CSV cells
+        raise FileFormatError(f"{where} holds the control character {bad!r}; a text value is printable text")
     if isinstance(v, (bool, int, float, str)):
         return
     if isinstance(v, list) and all(isinstance(x, (bool, int, float, str)) for x in v):

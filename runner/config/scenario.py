@@ -312,7 +312,9 @@ def _coerce(k: Key, value: Any) -> Any:
     if k.kind == "int":
         if isinstance(value, bool) or not isinstance(value, int):
             raise ScenarioError(f"key '{key}': expected an integer, got {_short(value)}")
-        _number(k, value, "")
+        if (k.low is not None and value < k.low) or (k.high is not None and value > k.high):  # exact, not as floats
+            unit = f" {k.unit}" if k.unit and not k.unit.startswith("[") else ""
+            raise ScenarioError(f"key '{key}': {_short(value)}{unit} is not allowed; expected {k.allowed()}")
         return value
     if k.kind == "float":
         if not _is_number(value):
@@ -494,6 +496,9 @@ def load_scenario(name_or_path: str | Path, overrides: dict[str, Any] | None = N
         if path.is_dir():
             raise ScenarioError(f"scenario {text!r} is a directory; give a scenario .toml file or a built-in name "
                                 "(tt3000 list)")
+        if path.exists() and not path.is_file():
+            raise ScenarioError(f"scenario {text!r} is not a regular file (a pipe, a device or standard input); "
+                                "save the scenario to a .toml file and give its path")
         if not path.is_file():
             raise ScenarioError(f"scenario file {text!r} does not exist")
     else:

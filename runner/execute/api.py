@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from tt3000.runner.config.errors import InputError
 from tt3000.runner.config.files import prepare_out_dir, release_out_dir
 from tt3000.runner.config.scenario import Scenario, load_scenario
 from tt3000.runner.execute.experiment import execute, prepare
@@ -28,6 +30,7 @@ def run(controller: Any, scenario: str | Path | Scenario = "paper", *, params: d
     (the columns of the time series file as numpy arrays).  Bad input raises
     tt3000.runner.config.errors.InputError with a message naming the field.
     """
+    _check_types(controller, scenario, params, overrides, out)
     if isinstance(scenario, Scenario):
         sc = scenario.with_overrides(overrides) if overrides else scenario
     else:
@@ -42,3 +45,19 @@ def run(controller: Any, scenario: str | Path | Scenario = "paper", *, params: d
         if out_dir is not None:
             release_out_dir(out_dir)
     return RunResult(metrics["status"], metrics, timeseries_dict(result), prep.config(), out_dir)
+
+
+def _check_types(controller: Any, scenario: Any, params: Any, overrides: Any, out: Any) -> None:
+    """InputError naming the argument for a value of the wrong type (not a TypeError from deep inside)."""
+    if not isinstance(controller, (str, type)) and not callable(getattr(controller, "update", None)):
+        raise InputError(f"controller: expected a name or spec string, a controller class or instance, got "
+                         f"{type(controller).__name__}")
+    if not isinstance(scenario, (str, Path, Scenario)):
+        raise InputError(f"scenario: expected a built-in name, a path to a .toml file or a Scenario, got "
+                         f"{type(scenario).__name__} (e.g. tt3000.run('pd', 'paper'))")
+    for name, v, example in (("params", params, "params={'kp': 500.0}"),
+                             ("overrides", overrides, "overrides={'duration': 2.0}")):
+        if v is not None and (not isinstance(v, Mapping) or not all(isinstance(k, str) for k in v)):
+            raise InputError(f"{name}: expected a dict of names to values, got {type(v).__name__} ({example})")
+    if out is not None and not isinstance(out, (str, Path)):
+        raise InputError(f"out: expected a directory path, got {type(out).__name__}")

@@ -48,4 +48,7 @@ def load_run(directory: str | Path) -> RunResult:
         series = read_timeseries(d)
     except FileNotFoundError as exc:
         raise FileFormatError(str(exc)) from None
+    except Exception as exc:  # noqa: BLE001 - a damaged Parquet or CSV file (pyarrow's ArrowInvalid, ValueError)
+        raise FileFormatError(f"{str(d)!r}: its time series cannot be read ({type(exc).__name__}: {exc}); the file "
+                              "is damaged: rerun the run") from None
     return RunResult(str(metrics.get("status", "failed")), metrics, series, config, d)

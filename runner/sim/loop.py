@@ -189,7 +189,13 @@ class Session:
         call are logged; a value of another type or shape ends the run as failed, naming the key.
         """
         if tel:
-            self._record_telemetry(row, tel)
+            try:
+                self._record_telemetry(row, tel)
+            except Stop:
+                raise
+            except Exception as exc:  # noqa: BLE001 - its __array__, __getitem__, __len__ ... raised
+                raise Stop("failed", f"{self.label}: its telemetry raised {type(exc).__name__} when read at "
+                                     f"t = {self.t_all[row]:.4f} s: {safe_str(exc)}", exc) from None
         self.log.state[ROWS] = row + 1
 
     def _record_telemetry(self, row: int, tel: Any) -> None:
@@ -203,8 +209,19 @@ class Session:
                 if not isinstance(k, str) or a is None or a.dtype.kind not in "fiub":
                     raise Stop("failed", f"{self.label}: telemetry '{k}' is {type(v).__name__}, expected a real number "
                                          "or an array of real numbers")
+                if not k or len(k) > 200 or any(not c.isprintable() or c in ',"' for c in k):
+                    raise Stop("failed", f"{self.label}: telemetry key {k[:60]!r} is not a usable column name; a key "
+                                         "is 1 to 200 printable characters without a comma or a double quote")
                 self._tel_shapes[k] = a.shape
-                self.log.add_telemetry(k, a.shape)
+            columns: dict[str, str] = {}
+            for k, shape in self._tel_shapes.items():  # the time series' columns must not collide (x/0 of x)
+                for c in ([k] if shape == () or len(shape) == 0 else [f"{k}/{i}" for i in range(int(np.prod(shape)))]):
+                    if c in columns:
+                        raise Stop("failed", f"{self.label}: telemetry keys {columns[c]!r} and {k!r} both make the "
+                                             f"column {c!r}; rename one")
+                    columns[c] = k
+            for k, shape in self._tel_shapes.items():
+                self.log.add_telemetry(k, shape)
         elif not isinstance(tel, Mapping):
             raise Stop("failed", f"{self.label}: telemetry() returned {type(tel).__name__} at t = "
                                  f"{self.t_all[row]:.4f} s, expected a mapping (as at its first call)")
@@ -515,4 +532,7 @@ def simulate(
     except KeyboardInterrupt as exc:
         exc.result = s.result("failed", "interrupted (Ctrl-C)", time.perf_counter() - wall0)  # type: ignore[attr-defined]
         raise
+    if status == "ok" and s.row < s.n_ctrl:  # e.g. the plug-in unhooked MuJoCo's control callback
+        status, message = "failed", (f"{label}: only {s.row} of {s.n_ctrl} control periods ran (the control callback "
+                                     "was not called; did the controller call mujoco.set_mjcb_control?)")
     return s.result(status, message, time.perf_counter() - wall0)

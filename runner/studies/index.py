@@ -36,6 +36,8 @@ INDEX_PARQUET = "index.parquet"
 STATUSES = ("ok", "diverged", "failed")
 #: Columns every index row has (what ``tt3000 leaderboard`` needs).
 REQUIRED_COLUMNS = ("entry", "case", "replicate", "status")
+#: Columns holding names (entries, cases, controllers, scenarios, groups): printable text only.
+NAME_COLUMNS = ("run_id", "entry", "case", "controller", "scenario", "group")
 #: Columns holding an integer >= 0.
 INT_COLUMNS = ("replicate", "seed")
 #: Columns holding a number or nothing, besides the per-joint metrics ``t1.*``, ``t2.*``.
@@ -203,6 +205,8 @@ def check_rows(rows: list[dict[str, Any]], where: str, lines: list[int] | None =
                 raise FileFormatError(f"{where}, {at}, column {col!r}: {v!r} is not text")
             bad = _cell_error(where, at, col, v)
 
+            if col in NAME_COLUMNS and any(not c.isprintable() for c in v):
+                raise bad("printable text (it holds a control character: a NUL, a line break or a tab)")
             if col in REQUIRED_COLUMNS and v == "":
                 raise FileFormatError(f"{where}, {at}, column {col!r}: empty; every row needs it (correct the cell or "
                                       "remove the row; tt3000 sweep rewrites the index)")

@@ -259,7 +259,7 @@ def cell_text(c: Cell) -> str:
 
 
 def _md_table(header: list[str], rows: list[list[str]]) -> list[str]:
-    esc = [[x.replace("|", "\\|") for x in r] for r in [header, *rows]]
+    esc = [["".join(c if c.isprintable() else " " for c in x).replace("|", "\\|") for x in r] for r in [header, *rows]]
     out = ["| " + " | ".join(esc[0]) + " |", "|" + "---|" * len(header)]
     out += ["| " + " | ".join(r) + " |" for r in esc[1:]]
     return out

@@ -8,14 +8,13 @@ index columns are documented in docs/sweep.md.
 
 from __future__ import annotations
 
-import copy
 import hashlib
 import itertools
 import json
 import math
 import re
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -394,7 +393,11 @@ def build_spec(raw: dict[str, Any] | None = None, base: Path | None = None, flag
     if a is not None and a.seeds is not None:
         seeds = parse_seeds(a.seeds, "--seeds")
     else:
-        seeds = parse_seeds(raw.get("seeds", 1), f"{where}: 'seeds'")
+        value = raw.get("seeds", 1)
+        if isinstance(value, str):  # text is for the command line; a file gives the TOML value itself
+            raise InputError(f"{where}: 'seeds' = {_short(value)} is a string; give a count (seeds = 3) or a list of "
+                             "labels (seeds = [0, 5, 9])")
+        seeds = parse_seeds(value, f"{where}: 'seeds'")
     if a is not None and a.master_seed is not None:
         master, m_where = a.master_seed, "--master-seed"
     else:
@@ -441,10 +444,16 @@ def plan(spec: SweepSpec) -> list[dict[str, Any]]:
 
     Order: controller entries, their parameter grid, scenarios, the scenario grid, replicates.
     """
-    tasks: list[dict[str, Any]] = []
-    seen: set[str] = set()
-    scen_cache: dict[tuple[str, str], Any] = {}
-    set_points = _grid_points(spec.set_grid)
+    return list(iter_plan(spec))
+
+
+def _dumps(x: Any) -> str:
+    """:func:`canonical` of a value that is already plain JSON (no numpy, no non-finite floats)."""
+    return json.dumps(x, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def _entry_points(spec: SweepSpec) -> Iterator[tuple[SweepEntry, dict[str, Any], dict[str, Any], str]]:
+    """(entry, params, grid point, entry name) of every controller point, each constructed once (bad input raises)."""
     for entry in spec.controllers:
         base_params = {**(load_params_file(entry.params_file, entry.spec) if entry.params_file else {}), **entry.params}
         for ppoint in _grid_points(entry.param_grid):
@@ -454,36 +463,73 @@ def plan(spec: SweepSpec) -> list[dict[str, Any]]:
             except RegistryError as exc:
                 raise InputError(str(exc) if entry.label == entry.spec else f"controller entry {entry.label!r}: {exc}") from None
             entry_name = entry.label + (f"[{','.join(f'{k}={compact(v)}' for k, v in ppoint.items())}]" if ppoint else "")
-            for sel in spec.scenarios:
-                for spoint in set_points:
-                    overrides = {**spec.set, **spoint}
-                    key = (sel, canonical(overrides))
-                    if key not in scen_cache:
-                        scen_cache[key] = load_scenario(sel, overrides)
-                    scenario = scen_cache[key]
-                    name = scenario.name
-                    case = name + (f"[{','.join(f'{k}={compact(v)}' for k, v in spoint.items())}]" if spoint else "")
-                    for rep in spec.seeds:
-                        data = copy.deepcopy(scenario.data)
-                        data["seed"] = derive_seed(spec.master_seed, data, rep) if spec.seed_rule == "derived" else int(rep)
-                        identity = {
-                            "label": entry.label, "controller": entry.spec, "params": params,
-                            "scenario": data, "replicate": rep,
-                        }
-                        digest = hashlib.sha256(canonical(identity).encode()).hexdigest()
-                        run_id = f"{slug(entry.label, 24)}--{slug(name, 40)}--r{rep}--{digest[:10]}"
-                        if run_id in seen:
-                            continue  # the same run listed twice (e.g. a scenario named twice)
-                        seen.add(run_id)
-                        tasks.append({
-                            "run_id": run_id, "identity": identity, "entry": entry_name, "case": case,
-                            "label": entry.label, "controller": entry.spec, "params": params,
-                            "param_point": ppoint, "set_point": spoint, "overrides": overrides,
-                            "scenario": data, "scenario_source": scenario.source, "scenario_name": name,
-                            "group": group_of(name) or "other", "replicate": rep, "seed": data["seed"],
-                            "record": spec.record, "csv": spec.csv,
-                        })
-    return tasks
+            yield entry, params, ppoint, entry_name
+
+
+def _case_points(spec: SweepSpec, cache: dict[tuple[str, str], Any]) -> Iterator[tuple[str, dict[str, Any], Any]]:
+    """(selector, scenario grid point, (scenario, its data, canonical data without the seed, plain JSON data))
+    of every case."""
+    for sel in spec.scenarios:
+        for spoint in _grid_points(spec.set_grid):
+            overrides = {**spec.set, **spoint}
+            key = (sel, canonical(overrides))
+            if key not in cache:
+                scenario = load_scenario(sel, overrides)
+                raw = scenario.data
+                plain = jsonable(raw)
+                cache[key] = (scenario, raw, _dumps({k: v for k, v in plain.items() if k != "seed"}), plain)
+            yield sel, spoint, cache[key]
+
+
+def count_runs(spec: SweepSpec) -> int:
+    """The number of runs :func:`plan` returns (duplicates dropped), validating every controller point
+    and scenario as it does, without planning the runs (a dry run of a large sweep)."""
+    cache: dict[tuple[str, str], Any] = {}
+    cases = {c[2][2] for c in _case_points(spec, cache)}
+    points: dict[int, set[str]] = {}
+    for entry, params, _point, _name in _entry_points(spec):
+        points.setdefault(id(entry), set()).add(_dumps(jsonable(params)))
+    return sum(len(v) for v in points.values()) * len(cases) * len(spec.seeds)
+
+
+def iter_plan(spec: SweepSpec) -> Iterator[dict[str, Any]]:
+    """The tasks of :func:`plan`, one at a time."""
+    seen: set[str] = set()
+    cache: dict[tuple[str, str], Any] = {}
+    cases = None
+    for entry, params, ppoint, entry_name in _entry_points(spec):
+        plain_params = jsonable(params)
+        if cases is None:
+            cases = list(_case_points(spec, cache))
+        for _sel, spoint, (scenario, base, canon_wo_seed, plain) in cases:
+            overrides = {**spec.set, **spoint}
+            name = scenario.name
+            case = name + (f"[{','.join(f'{k}={compact(v)}' for k, v in spoint.items())}]" if spoint else "")
+            for rep in spec.seeds:
+                data = dict(base)  # shallow: the nested tables are shared and never changed
+                if spec.seed_rule == "derived":
+                    text = f'tt3000-seed|{int(spec.master_seed)}|{{"replicate":{int(rep)},"scenario":{canon_wo_seed}}}'
+                    data["seed"] = int.from_bytes(hashlib.sha256(text.encode()).digest()[:4], "big") & 0x7FFFFFFF
+                else:
+                    data["seed"] = int(rep)
+                identity = {
+                    "label": entry.label, "controller": entry.spec, "params": params,
+                    "scenario": data, "replicate": rep,
+                }
+                digest = hashlib.sha256(_dumps({**identity, "params": plain_params,
+                                                "scenario": {**plain, "seed": data["seed"]}}).encode()).hexdigest()
+                run_id = f"{slug(entry.label, 24)}--{slug(name, 40)}--r{rep}--{digest[:10]}"
+                if run_id in seen:
+                    continue  # the same run listed twice (e.g. a scenario named twice)
+                seen.add(run_id)
+                yield {
+                    "run_id": run_id, "identity": identity, "entry": entry_name, "case": case,
+                    "label": entry.label, "controller": entry.spec, "params": params,
+                    "param_point": ppoint, "set_point": spoint, "overrides": overrides,
+                    "scenario": data, "scenario_source": scenario.source, "scenario_name": name,
+                    "group": group_of(name) or "other", "replicate": rep, "seed": data["seed"],
+                    "record": spec.record, "csv": spec.csv,
+                }
 
 
 @dataclass

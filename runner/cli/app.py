@@ -241,13 +241,18 @@ def main(argv: list[str] | None = None) -> int:
     except PluginExit as exc:
         print(f"tt3000: error: {exc}; the run failed", file=sys.stderr)
         return EXIT_FAILED
+    except BrokenPipeError:  # output piped into e.g. head
+        sys.stderr.close()
+        return EXIT_OK
+    except OSError as exc:  # a full disk, a file-size limit, a read-only file system, a directory in the way
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"tt3000: error: cannot write {where}{exc.strerror or exc}; what finished before is kept (free space "
+              "or choose another --out, then rerun)", file=sys.stderr)
+        return EXIT_FAILED
     except KeyboardInterrupt as exc:
         how = interruption(exc)
         print("tt3000: interrupted" + ("" if how == "Ctrl-C" else f" ({how})"), file=sys.stderr)
         return 128 + signal_of(exc)
-    except BrokenPipeError:  # output piped into e.g. head
-        sys.stderr.close()
-        return EXIT_OK
     finally:
         files = sys.modules.get("tt3000.runner.config.files")  # not imported: nothing was locked
         if files is not None:

@@ -124,17 +124,22 @@ def execute(prep: Prepared, out_dir: Path | None, record: bool = True, progress:
     ``log_dir``: log the rows into files there while the run goes (tt3000.runner.sim.runlog), so that a
     supervising process can keep them if this one dies; removed once the outputs are written.
     """
-    if out_dir is not None:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        write_json(out_dir / "config.json", prep.config())
-    if prep.fault is not None:
-        result = SimResult.empty("failed", prep.fault)
-    else:
-        result = simulate(prep.scenario, prep.controller, plant=prep.plant, configure=False, progress=progress,
-                          name=prep.spec, log_dir=log_dir)
-    metrics = run_metrics(result, prep.scenario, prep.spec)
-    if out_dir is not None:
-        write_outputs(prep, result, metrics, out_dir, record, csv)
+    try:
+        if out_dir is not None:
+            out_dir.mkdir(parents=True, exist_ok=True)
+            write_json(out_dir / "config.json", prep.config())
+        if prep.fault is not None:
+            result = SimResult.empty("failed", prep.fault)
+        else:
+            result = simulate(prep.scenario, prep.controller, plant=prep.plant, configure=False, progress=progress,
+                              name=prep.spec, log_dir=log_dir)
+        metrics = run_metrics(result, prep.scenario, prep.spec)
+        if out_dir is not None:
+            write_outputs(prep, result, metrics, out_dir, record, csv)
+    except Exception:  # e.g. a full disk before the run could log a row: no run log is left behind
+        if log_dir is not None:
+            shutil.rmtree(log_dir, ignore_errors=True)
+        raise
     if log_dir is not None:
         shutil.rmtree(log_dir, ignore_errors=True)
     return result, metrics
@@ -145,13 +150,17 @@ def write_outputs(prep: Prepared, result: SimResult, metrics: dict[str, Any], ou
     """The files of a run into ``out_dir``; metrics.json last (its presence marks a finished run)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     config = prep.config()
-    write_json(out_dir / "config.json", config)
-    write_timeseries(out_dir, result, csv)
-    if record:
-        from tt3000.runner.results.recording import write_run_recording  # rerun only when recording
+    try:
+        write_json(out_dir / "config.json", config)
+        write_timeseries(out_dir, result, csv)
+        if record:
+            from tt3000.runner.results.recording import write_run_recording  # rerun only when recording
 
-        title = f"{prep.spec} on {prep.scenario.name} "
-        write_run_recording(out_dir / "recording.rrd", result, geometry(prep.plant), config, title=title)
-    else:  # a recording of an earlier run in this directory would no longer match these outputs
-        (out_dir / "recording.rrd").unlink(missing_ok=True)
+            title = f"{prep.spec} on {prep.scenario.name} "
+            write_run_recording(out_dir / "recording.rrd", result, geometry(prep.plant), config, title=title)
+        else:  # a recording of an earlier run in this directory would no longer match these outputs
+            (out_dir / "recording.rrd").unlink(missing_ok=True)
+    except OSError as exc:  # a full disk or a file-size limit: the run failed, its metrics say why
+        metrics.update(status="failed", message=f"its files cannot be written: {exc.strerror or exc}"
+                                                + (f" ({exc.filename})" if exc.filename else ""))
     write_json(out_dir / "metrics.json", metrics)

@@ -362,11 +362,15 @@ def salvage(task: dict[str, Any], out_root: str | None, log_dir: Path, why: str,
         metrics["interrupted"] = True
     if out_root is not None:
         d = Path(out_root) / task["run_id"]
-        if "identity" in task and not (d / RUN_SPEC).is_file():
-            write_run_spec(d, task)
-        if result.n_rows:
-            write_timeseries(d, result, bool(task.get("csv")))
-        write_json(d / "metrics.json", metrics)
+        try:
+            if "identity" in task and not (d / RUN_SPEC).is_file():
+                write_run_spec(d, task)
+            if result.n_rows:
+                write_timeseries(d, result, bool(task.get("csv")))
+            write_json(d / "metrics.json", metrics)
+        except OSError as exc:  # a full disk: the run stays unfinished (no metrics.json), the command goes on
+            message += f"; its files cannot be written: {exc.strerror or exc}"
+            metrics["message"] = message
     shutil.rmtree(log_dir, ignore_errors=True)
     return {"run_id": task["run_id"], "status": "failed", "message": message, "metrics": metrics, "files": None,
             "result": result if task.get("keep_result") else None}

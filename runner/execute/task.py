@@ -58,9 +58,14 @@ def execute_task(task: dict[str, Any], out_root: str | None, return_files: bool 
             root = tmp if return_files else out_root
             out_dir = Path(root) / task["run_id"] if root else None
             if out_dir is not None and "identity" in task:  # a run of a study: a rerun starts clean
-                if out_dir.exists():
-                    shutil.rmtree(out_dir)
-                write_run_spec(out_dir, task)
+                try:
+                    if out_dir.exists():
+                        shutil.rmtree(out_dir)
+                    write_run_spec(out_dir, task)
+                except OSError as exc:  # a full disk: the run cannot even start (it stays unfinished)
+                    message = f"its files cannot be written: {exc.strerror or exc}"
+                    return {"run_id": task["run_id"], "status": "failed", "message": message,
+                            "metrics": failed_metrics(task, message), "files": None, "result": None}
             metrics: dict[str, Any]
             result = None
             try:
@@ -79,11 +84,17 @@ def execute_task(task: dict[str, Any], out_root: str | None, return_files: bool 
                 except Exception as exc:  # noqa: BLE001
                     tb = traceback.format_exception_only(type(exc), exc)[-1].strip()
                     metrics = failed_metrics(task, f"the run raised {tb}")
-            if out_dir is not None and not (out_dir / "metrics.json").exists():
-                write_json(out_dir / "metrics.json", metrics)
             files = None
-            if return_files and out_dir is not None:
-                files = {p.name: p.read_bytes() for p in sorted(out_dir.iterdir()) if p.is_file()}
+            try:
+                if out_dir is not None and not (out_dir / "metrics.json").exists():
+                    write_json(out_dir / "metrics.json", metrics)
+                if return_files and out_dir is not None:
+                    files = {p.name: p.read_bytes() for p in sorted(out_dir.iterdir()) if p.is_file()}
+            except OSError as exc:  # a full disk, a file-size limit, a directory in a file's place
+                metrics = {**metrics, "status": "failed",
+                           "message": f"its files cannot be written: {exc.strerror or exc}"
+                                      + (f" ({exc.filename})" if exc.filename else "")}
+                files = None
             return {"run_id": task["run_id"], "status": metrics["status"], "message": metrics.get("message", ""),
                     "metrics": metrics, "files": files, "result": result if task.get("keep_result") else None}
         finally:

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -36,6 +35,7 @@ import numpy as np
 import rerun as rr
 
 from tt3000.models import JOINTS
+from tt3000.runner.config.files import atomic_write_bytes
 from tt3000.runner.results.blueprints import run_blueprint
 from tt3000.runner.sim.result import SimResult
 
@@ -187,15 +187,19 @@ def write_run_recording(
     config: Mapping[str, Any],
     title: str = "",
 ) -> None:
-    """recording.rrd of one run, with its blueprint; written to a temporary name, then renamed."""
+    """recording.rrd of one run, with its blueprint; made in memory, then written atomically.
+
+    Not through rerun's file sink: when the file cannot be written (a full disk, a file-size limit)
+    its flush waits for ever (rerun-sdk 0.46); here the write is ours and fails with an OSError."""
     rec = rr.RecordingStream("tt3000", recording_id=recording_id(config))
-    tmp = path.with_name(f".{path.name}.tmp")
-    rec.save(tmp, default_blueprint=run_blueprint(title=title, reach=geometry["l1"] + geometry["l2"]))
+    stream = rec.binary_stream()
+    rec.send_blueprint(run_blueprint(title=title, reach=geometry["l1"] + geometry["l2"]), make_active=False,
+                       make_default=True)
     rec.send_recording_name(title or "tt3000 run")
     log_run(rec, result, geometry)
-    rec.flush()
+    data = stream.read(flush=True) or b""
     rec.disconnect()
-    os.replace(tmp, path)
+    atomic_write_bytes(path, data)
 
 
 def _z_rotation(angle: np.ndarray) -> np.ndarray:

@@ -28,6 +28,22 @@ def _file_name(name: str) -> str:
     return "tel-" + re.sub(r"[^A-Za-z0-9_.-]", "_", name)[:60]
 
 
+def _reserve(path: Path) -> None:
+    """Allocate the whole file now: a full disk is an OSError here, not a SIGBUS when a row is written
+    into a page the file system cannot back."""
+    import errno
+    import os
+
+    with open(path, "r+b") as f:
+        try:
+            os.posix_fallocate(f.fileno(), 0, os.fstat(f.fileno()).st_size)
+        except OSError as exc:
+            if exc.errno not in (errno.EOPNOTSUPP, errno.ENOSYS, errno.EINVAL):
+                raise
+        except AttributeError:  # no posix_fallocate on this platform
+            pass
+
+
 class RunLog:
     """Arrays (n_ctrl, ...) of one run, and its state; in memory (``folder`` None) or in files."""
 
@@ -43,7 +59,10 @@ class RunLog:
     def _new(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
         if self.folder is None:
             return np.zeros(shape)
-        return np.lib.format.open_memmap(self.folder / f"{name}.npy", mode="w+", dtype=np.float64, shape=shape)
+        path = self.folder / f"{name}.npy"
+        arr = np.lib.format.open_memmap(path, mode="w+", dtype=np.float64, shape=shape)
+        _reserve(path)
+        return arr
 
     def add_telemetry(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
         """A new telemetry array (n_ctrl, *shape); in files, the index of names is rewritten atomically."""

@@ -639,6 +639,11 @@ def _run_locked(spec: SweepSpec, tasks: list[dict[str, Any]], out: Path, workers
         signum = signal_of(exc)
         if be is not None:
             be.abort()
+    except BaseException:  # e.g. the disk is full: no worker outlives the command
+        if be is not None:
+            be.abort()
+        bar.close()
+        raise
     bar.close()
     rows = index_rows(tasks, runs_root)
     paths = write_index(rows, out)

@@ -142,4 +142,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     print_next(*steps)
     if args.strict and outcome.counts.get("failed"):
         return 1
+    if outcome.rows and outcome.counts.get("failed") == len(outcome.rows):  # nothing came of it: not "ok"
+        print(f"tt3000: every run failed ({len(outcome.rows)}); see index.csv, column message", file=sys.stderr)
+        return 1
     return 0

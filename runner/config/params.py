@@ -30,6 +30,14 @@ FILE_KEYS = ("controller", "params", "tune")
 MAX_SPEC = 1000
 
 
+def file_of_spec(spec: str) -> str | None:
+    """The file of a ``path/file.py:Class`` spec, as written; None for a name or ``module:Class``."""
+    left, sep, _cls = spec.strip().rpartition(":")
+    if sep and (left.endswith(".py") or "/" in left or "\\" in left):
+        return left
+    return None
+
+
 def normalise_spec(spec: str, base: Path | None = None) -> str:
     """A controller spec as a comparable string, importing nothing.
 

@@ -19,6 +19,8 @@ from tt3000.runner.execute.pool import WorkerPool
 from tt3000.runner.execute.task import Backend, execute_task, failed_metrics, write_files, write_run_spec
 
 BACKENDS = ("local", "dask")
+#: Seconds to wait for a dask scheduler at --address.
+DASK_CONNECT_TIMEOUT_S = 10
 
 
 class SerialBackend(Backend):
@@ -41,13 +43,41 @@ class DaskBackend(Backend):
                 "install the extra: pip install 'tt3000-bench[dask]' (or use --backend local)"
             ) from None
         self._cluster = None
+        self.client = None
         if address:
-            self.client = Client(address, timeout="30s")
+            try:
+                self.client = Client(address, timeout=f"{DASK_CONNECT_TIMEOUT_S}s")
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise InputError(f"--address {address!r}: cannot reach a dask scheduler there ({type(exc).__name__}: "
+                                 f"{safe_str(exc)[:200]}); start one (dask scheduler) and give its tcp://HOST:PORT, "
+                                 "or drop --address for a local dask cluster") from None
         else:
             self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                          dashboard_address=None)
             self.client = Client(self._cluster)
         self._futures: list[Any] = []
+
+    def check_files(self, tasks: list[dict[str, Any]]) -> None:
+        """InputError unless every file-based controller of ``tasks`` is at the same path on every worker
+        (a local cluster shares this machine's files; remote workers may not)."""
+        from tt3000.runner.config.params import file_of_spec
+
+        files = sorted({f for f in (file_of_spec(t["controller"]) for t in tasks) if f is not None})
+        if not files or self.client is None:
+            return
+
+        def missing(paths: list[str]) -> list[str]:
+            return [p for p in paths if not os.path.isfile(p)]
+
+        try:
+            per_worker = self.client.run(missing, files)
+        except Exception as exc:  # noqa: BLE001 - the workers cannot be asked: refuse rather than fail every run
+            raise InputError(f"the dask workers cannot be asked whether they hold {files[0]!r}: {safe_str(exc)}") from None
+        absent = sorted({p for ps in per_worker.values() for p in ps})
+        if absent:
+            raise InputError(f"controller file {absent[0]!r} is not on the dask workers ({len(per_worker)} asked); copy "
+                             "it to the same path on every worker machine, install it as a package with a "
+                             "tt3000.controllers entry point, or use --backend local")
 
     def results(self, tasks: list[dict[str, Any]], out_root: str | None) -> Iterator[dict[str, Any]]:
         from dask.distributed import as_completed

@@ -31,8 +31,10 @@ from tt3000.runner.config.files import (
 )
 from tt3000.runner.config.params import (
     check_param_value,
+    file_of_spec,
     is_registered_name,
     load_params_file,
+    normalise_spec,
     read_params_file,
     same_controller,
 )
@@ -278,7 +280,8 @@ def _controller_entries(raw: Any, base: Path | None, where: str) -> list[SweepEn
         spec = _text(item["spec"], w, "spec", MAX_SPEC).strip()
         if ".py:" in spec and base is not None and not Path(spec.rpartition(":")[0]).is_absolute():
             spec = f"{_resolve_path(spec.rpartition(':')[0], base)}:{spec.rpartition(':')[2]}"
-        label = _text(item.get("label", item["spec"]), w, "label", MAX_LABEL if "label" in item else MAX_SPEC)
+        label = _text(item["label"], w, "label", MAX_LABEL) if "label" in item else _label_of(item["spec"])
+        spec = _spec_of(spec)
         params = _params_table(item, "params", w)
         grid = _params_table(item, "param_grid", w, grid=True)
         pf = item.get("params_file")
@@ -286,6 +289,21 @@ def _controller_entries(raw: Any, base: Path | None, where: str) -> list[SweepEn
             pf = _resolve_path(_text(pf, w, "params_file", 4096), base)
         out.append(SweepEntry(spec, label, params, grid, pf))
     return out
+
+
+def _spec_of(spec: str) -> str:
+    """A controller spec as the sweep runs it: a file-based one with its file's absolute path, so that
+    how the path was spelled changes neither the run ids nor where a worker finds it."""
+    return normalise_spec(spec) if file_of_spec(spec) is not None else spec.strip()
+
+
+def _label_of(spec: str) -> str:
+    """The default label of a controller entry: the spec, or for a file-based one ``file.py:Class``
+    (the same for every spelling of the path)."""
+    f = file_of_spec(spec)
+    if f is None:
+        return spec
+    return f"{Path(f).name}:{spec.strip().rpartition(':')[2].strip()}"
 
 
 def _run_settings(raw: dict[str, Any], a: SweepFlags | None, where: str) -> tuple[int | None, str, str | None]:
@@ -334,9 +352,9 @@ def build_spec(raw: dict[str, Any] | None = None, base: Path | None = None, flag
     desc = _text(raw.get("description", ""), where, "description", MAX_DESCRIPTION, empty=True, lines=True)
     # controllers
     if a is not None and a.controller:
-        entries = [SweepEntry(s, s) for s in a.controller]
         for s in a.controller:
             _text(s, "--controller", "spec", MAX_SPEC)
+        entries = [SweepEntry(_spec_of(s), _label_of(s)) for s in a.controller]
     elif "controllers" in raw:
         entries = _controller_entries(raw["controllers"], base, where)
     else:
@@ -570,14 +588,28 @@ def run_sweep(
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise InputError(f"--workers {workers!r}: expected an integer >= 1")
     check_executor(backend, address)  # a bad backend is bad input: nothing written
+    be: Backend | None = None
+    if backend == "dask":  # a scheduler that cannot be reached, a controller file the workers lack: nothing written
+        be = make_executor(backend, workers, address)
+        try:
+            be.check_files(tasks)  # type: ignore[attr-defined]
+        except BaseException:
+            be.close()
+            raise
     # A new or empty directory, or this sweep's own (it resumes); anything else only with --force.
     # Locked while the sweep writes it; absolute, so that a plug-in changing the working directory
     # does not move it.
-    out = prepare_out_dir(out, fresh=True, force=force, what="files but no sweep.json (it is not a sweep's directory)",
-                          reuse=lambda d: _same_sweep(d, tasks, spec)).absolute()
+    try:
+        out = prepare_out_dir(out, fresh=True, force=force,
+                              what="files but no sweep.json (it is not a sweep's directory)",
+                              reuse=lambda d: _same_sweep(d, tasks, spec)).absolute()
+    except BaseException:
+        if be is not None:
+            be.close()
+        raise
     try:
         return _run_locked(spec, tasks, out, workers, backend, address, force, retry_failed, progress, stream,
-                           on_result)
+                           on_result, be)
     finally:
         release_out_dir(out)
 
@@ -604,7 +636,7 @@ def _same_sweep(d: Path, tasks: list[dict[str, Any]], spec: SweepSpec) -> bool:
 
 def _run_locked(spec: SweepSpec, tasks: list[dict[str, Any]], out: Path, workers: int, backend: str,
                 address: str | None, force: bool, retry_failed: bool, progress: bool, stream: Any,
-                on_result: Callable[[dict[str, Any]], None] | None) -> SweepOutcome:
+                on_result: Callable[[dict[str, Any]], None] | None, be: Backend | None = None) -> SweepOutcome:
     runs_root = out / "runs"
     runs_root.mkdir(parents=True, exist_ok=True)
     write_json(out / MANIFEST, {"sweep": spec.as_dict(), "suite_version": SUITE_VERSION,
@@ -620,7 +652,6 @@ def _run_locked(spec: SweepSpec, tasks: list[dict[str, Any]], out: Path, workers
     interrupted = False
     signum = 0
     ran = 0
-    be: Backend | None = None
 
     def done(res: dict[str, Any]) -> None:
         nonlocal ran
@@ -631,8 +662,10 @@ def _run_locked(spec: SweepSpec, tasks: list[dict[str, Any]], out: Path, workers
 
     try:
         if todo:
-            be = make_executor(backend, min(workers, len(todo)), address)
+            if be is None:
+                be = make_executor(backend, min(workers, len(todo)), address)
             run_tasks(todo, runs_root, be, done)
+        if be is not None:
             be.close()
     except KeyboardInterrupt as exc:
         interrupted = True

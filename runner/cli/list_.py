@@ -19,7 +19,7 @@ def register(sub: Any) -> None:
         epilog=examples("tt3000 list", "tt3000 list suite          # the groups and their members"),
         **raw())
     ls.add_argument("what", nargs="*", metavar="WHAT",
-                    help="controllers, scenarios and/or suite (default: controllers and scenarios)")
+                    help="controllers, scenarios and/or suite (or groups, the same) (default: controllers and scenarios)")
     ls.add_argument("--names", action="store_true", help="names only, one a line (suite: the selectors suite, suite:GROUP)")
     ls.set_defaults(func=cmd_list)
 
@@ -27,6 +27,7 @@ def register(sub: Any) -> None:
 def cmd_list(args: argparse.Namespace) -> int:
     from tt3000.runner.config import registry
 
+    args.what = ["suite" if w == "groups" else w for w in args.what]  # "groups": the README's older word
     for w in args.what:
         if w not in WHAT:
             from tt3000.runner.config.errors import InputError

@@ -98,7 +98,14 @@ def flags_of(args: argparse.Namespace) -> Any:
 def cmd_sweep(args: argparse.Namespace) -> int:
     from tt3000.runner.config.errors import InputError
     from tt3000.runner.config.files import check_out_dir
-    from tt3000.runner.studies.sweep import build_spec, count_runs, iter_plan, run_sweep, spec_from_file
+    from tt3000.runner.studies.sweep import (
+        build_spec,
+        count_runs,
+        deterministic_cases,
+        iter_plan,
+        run_sweep,
+        spec_from_file,
+    )
 
     raw_spec, base = spec_from_file(args.file) if args.file else ({}, None)
     spec = build_spec(raw_spec, base, flags_of(args))
@@ -109,6 +116,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
         raise InputError(f"--workers {workers!r}: expected an integer from 1 to {MAX_WORKERS}")
+    same = deterministic_cases(spec)
+    if same:
+        print(f"tt3000: warning: {len(same)} case(s) have no randomness (noise.q_std and noise.qd_std are 0), so their "
+              f"{len(spec.seeds)} replicates give identical results and the intervals are +- 0: "
+              f"{', '.join(same[:4])}{' ...' if len(same) > 4 else ''}; give them noise (--set noise.q_std=...) "
+              "or run one replicate (--seeds 1)", file=sys.stderr)
     if args.dry_run:  # every input checked as the sweep would, the runs counted, only the first ten planned
         import itertools
 

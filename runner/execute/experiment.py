@@ -152,7 +152,7 @@ def write_outputs(prep: Prepared, result: SimResult, metrics: dict[str, Any], ou
     config = prep.config()
     try:
         write_json(out_dir / "config.json", config)
-        write_timeseries(out_dir, result, csv)
+        write_timeseries(out_dir, result, csv, config)
         if record:
             from tt3000.runner.results.recording import write_run_recording  # rerun only when recording
 

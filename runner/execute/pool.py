@@ -19,6 +19,7 @@ starts in milliseconds with everything imported), spawned otherwise.
 
 from __future__ import annotations
 
+import json
 import math
 import multiprocessing as mp
 import os
@@ -366,7 +367,11 @@ def salvage(task: dict[str, Any], out_root: str | None, log_dir: Path, why: str,
             if "identity" in task and not (d / RUN_SPEC).is_file():
                 write_run_spec(d, task)
             if result.n_rows:
-                write_timeseries(d, result, bool(task.get("csv")))
+                try:
+                    config = json.loads((d / "config.json").read_text(encoding="utf-8"))
+                except (OSError, ValueError):
+                    config = None
+                write_timeseries(d, result, bool(task.get("csv")), config)
             write_json(d / "metrics.json", metrics)
         except OSError as exc:  # a full disk: the run stays unfinished (no metrics.json), the command goes on
             message += f"; its files cannot be written: {exc.strerror or exc}"

@@ -30,6 +30,35 @@ class RunResult:
         """Why the run ended as it did ("" for a run that finished)."""
         return str(self.metrics.get("message", ""))
 
+    def __repr__(self) -> str:  # the metrics dict has some 60 entries per joint: not for a notebook's echo
+        rows = len(next(iter(self.timeseries.values()))) if self.timeseries else 0
+        parts = [f"status={self.status!r}", f"controller={self.metrics.get('controller')!r}",
+                 f"scenario={self.metrics.get('scenario')!r}", f"rows={rows}"]
+        rms = [self.metrics.get(j, {}).get("rms_error_deg") for j in ("t1", "t2")]
+        if all(isinstance(v, (int, float)) for v in rms):
+            parts.append(f"rms_error_deg=({rms[0]:.4g}, {rms[1]:.4g})")
+        if self.message:
+            parts.append(f"message={self.message[:80]!r}")
+        if self.out is not None:
+            parts.append(f"out={str(self.out)!r}")
+        return f"RunResult({', '.join(parts)})"
+
+    def to_pandas(self) -> Any:
+        """The time series as a pandas DataFrame indexed by ``t`` (s); needs pandas (extra ``data``:
+        ``pip install '.[data]'``).  ``df.attrs`` holds the units, scenario and controller."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("RunResult.to_pandas needs pandas: pip install '.[data]' (or pip install pandas)") from None
+        from tt3000.runner.results.timeseries import UNITS, unit_of
+
+        df = pd.DataFrame({k: v for k, v in self.timeseries.items()})
+        if "t" in df:
+            df = df.set_index("t")
+        df.attrs.update(units={c: unit_of(c) for c in self.timeseries}, scenario=self.metrics.get("scenario"),
+                        controller=self.metrics.get("controller"), status=self.status, unit_names=dict(UNITS))
+        return df
+
 
 def load_run(directory: str | Path) -> RunResult:
     """Read a run directory written by ``tt3000 run`` (or a sweep, or reproduce) back."""

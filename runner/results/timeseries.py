@@ -18,6 +18,33 @@ from tt3000.models import JOINTS
 from tt3000.runner.config.files import atomic_write_bytes, atomic_write_text
 from tt3000.runner.sim.result import SimResult
 
+#: The unit of each column, by its name without the joint suffix (telemetry: the controller's own).
+UNITS = {"t": "s", "q": "rad", "qd": "rad/s", "qref": "rad", "qdref": "rad/s", "qddref": "rad/s^2", "tau": "N m",
+         "tau_applied": "N m", "tau_d": "N m", "payload_mass": "kg"}
+
+
+def unit_of(column: str) -> str:
+    """The unit of a time-series column ("" for telemetry, whose unit the controller documents)."""
+    if column.startswith("tel:"):
+        return ""
+    base = column[:-3] if column.endswith(("_t1", "_t2")) else column
+    return UNITS.get(base, "")
+
+
+def parquet_metadata(header: list[str], config: Mapping | None) -> dict[bytes, bytes]:
+    """Key-value metadata of timeseries.parquet: units per column, and (from the run's config.json) the
+    scenario, the controller and the versions; JSON text under ``tt3000.*`` keys."""
+    import json
+
+    meta = {"tt3000.units": {h: unit_of(h) for h in header}}
+    if config:
+        sc = config.get("scenario") or {}
+        meta["tt3000.scenario"] = {"name": sc.get("name"), "source": config.get("scenario_source"),
+                                   "seed": sc.get("seed"), "duration": sc.get("duration")}
+        meta["tt3000.controller"] = config.get("controller")
+        meta["tt3000.versions"] = config.get("versions")
+    return {k.encode(): json.dumps(v, sort_keys=True, default=str).encode() for k, v in meta.items()}
+
 
 def timeseries_columns(result: SimResult) -> tuple[list[str], np.ndarray]:
     """Header and (N, k) table of the run's time series, as written to timeseries.csv."""
@@ -41,7 +68,7 @@ def timeseries_dict(result: SimResult) -> dict[str, np.ndarray]:
     return {h: np.ascontiguousarray(table[:, i]) for i, h in enumerate(header)}
 
 
-def write_timeseries(directory: Path, result: SimResult, csv: bool = False) -> Path:
+def write_timeseries(directory: Path, result: SimResult, csv: bool = False, config: Mapping | None = None) -> Path:
     """The run's time series into ``directory``: timeseries.parquet (zstd), or timeseries.csv with ``csv``.
 
     The other format's file, if an earlier run left one, is removed: a directory never holds two
@@ -53,19 +80,20 @@ def write_timeseries(directory: Path, result: SimResult, csv: bool = False) -> P
         write_timeseries_csv(csv_path, result)
         pq_path.unlink(missing_ok=True)
         return csv_path
-    write_timeseries_parquet(pq_path, result)
+    write_timeseries_parquet(pq_path, result, config)
     csv_path.unlink(missing_ok=True)
     return pq_path
 
 
-def write_timeseries_parquet(path: Path, result: SimResult) -> None:
+def write_timeseries_parquet(path: Path, result: SimResult, config: Mapping | None = None) -> None:
     """timeseries.parquet: float64 columns, byte-stream split and zstd (about 40 % smaller than zstd alone
-    on these smooth signals); written atomically."""
+    on these smooth signals), with :func:`parquet_metadata`; written atomically."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     header, table = timeseries_columns(result)
     tab = pa.table({h: pa.array(np.ascontiguousarray(table[:, i]), type=pa.float64()) for i, h in enumerate(header)})
+    tab = tab.replace_schema_metadata(parquet_metadata(header, config))
     sink = pa.BufferOutputStream()
     pq.write_table(tab, sink, compression="zstd", compression_level=9, use_dictionary=False,
                    use_byte_stream_split=True)

@@ -499,6 +499,20 @@ def _case_points(spec: SweepSpec, cache: dict[tuple[str, str], Any]) -> Iterator
             yield sel, spoint, cache[key]
 
 
+def deterministic_cases(spec: SweepSpec) -> list[str]:
+    """The scenarios (with their grid point) of a sweep of more than one replicate whose replicates cannot
+    differ: no sensor noise, the only randomness a scenario has (its seed feeds nothing else)."""
+    if len(spec.seeds) < 2:
+        return []
+    out = []
+    for _sel, spoint, (scenario, _raw, _canon, plain) in _case_points(spec, {}):
+        noise = plain.get("noise", {})
+        if not any(float(x) for key in ("q_std", "qd_std") for x in noise.get(key, [])):
+            name = scenario.name + (f"[{','.join(f'{k}={compact(v)}' for k, v in spoint.items())}]" if spoint else "")
+            out.append(name)
+    return list(dict.fromkeys(out))
+
+
 def count_runs(spec: SweepSpec) -> int:
     """The number of runs :func:`plan` returns (duplicates dropped), validating every controller point
     and scenario as it does, without planning the runs (a dry run of a large sweep)."""

@@ -204,12 +204,12 @@ def test_serve_web_serves_then_stops_its_whole_process_group(rrd, tmp_path, sig)
         with urllib.request.build_opener(urllib.request.ProxyHandler({})).open(url.split("?")[0], timeout=10) as r:
             assert r.status == 200 and b"Rerun" in r.read()
         serving = _live(marker)
-        assert len(serving) == 2, f"expected the rerun wrapper and its native binary: {serving}"
+        assert len(serving) == 1, f"expected the native rerun binary alone (not its Python wrapper): {serving}"
         pgids = {_pgid(p) for p in serving}
         assert len(pgids) == 1 and pgids != {_pgid(proc.pid)}, "the server runs in a process group of its own"
         assert next(iter(pgids)) in serving, "the wrapper leads its group"
         proc.send_signal(sig)
-        assert proc.wait(timeout=30) == 0, proc.stderr.read()
+        assert proc.wait(timeout=30) == 128 + sig, proc.stderr.read()  # 130 for Ctrl-C, 143 for SIGTERM
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -260,9 +260,9 @@ def test_serve_web_stops_the_server_when_ready_raises(rrd):
 
     with pytest.raises(RuntimeError, match="gave up"):
         viewer.serve_web(rrd, port=port, ready=ready)
-    assert len(seen[0]) == 2
+    assert len(seen[0]) == 1  # the native binary, started directly
     _assert_gone(marker, set(), (port,))
-    for pid in seen[0]:  # the wrapper and the binary: gone, or zombies
+    for pid in seen[0]:  # the server: gone, or a zombie
         stat = Path(f"/proc/{pid}/stat")
         assert not stat.exists() or stat.read_text().rsplit(")", 1)[1].split()[0] in ("Z", "X"), pid
 
@@ -286,11 +286,11 @@ def test_replay_web_serves_until_ctrl_c(rrd, tmp_path):
         line = proc.stdout.readline()
         assert line.startswith("serving ") and f"http://127.0.0.1:{port}/" in line, (line, proc.stderr.read())
         deadline = time.monotonic() + 60
-        while len(_live(marker)) < 2 or not _listening(port):
+        while len(_live(marker)) < 1 or not _listening(port):
             assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
             time.sleep(0.1)
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=30) == 0, proc.stderr.read()
+        assert proc.wait(timeout=30) == 130, proc.stderr.read()  # interrupted, as every command
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -307,3 +307,24 @@ def test_replay_web_port_in_use_exits_2_naming_the_port(rrd, tmp_path):
                            capture_output=True, text=True, timeout=60,
                            env=dict(os.environ, HOME=str(tmp_path), RERUN_ANALYTICS="0"))
     assert r.returncode == 2 and f"port {port}" in r.stderr and "in use" in r.stderr, r.stderr
+
+
+def test_the_server_dies_with_tt3000_even_after_sigkill(rrd, tmp_path):
+    port = _free_port()
+    marker = f"--web-viewer-port {port} "
+    env = dict(os.environ, HOME=str(tmp_path), RERUN_ANALYTICS="0")
+    proc = subprocess.Popen([sys.executable, "-m", "tt3000", "replay", "--web", "--port", str(port), str(rrd)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        assert proc.stdout.readline().startswith("serving ")
+        deadline = time.monotonic() + 60
+        while not _live(marker) or not _listening(port):
+            assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
+            time.sleep(0.1)
+        proc.kill()  # SIGKILL: no handler of tt3000 runs
+        proc.wait(timeout=30)
+        _assert_gone(marker, set(), (port,))  # the parent-death signal ended the server
+    except BaseException:
+        proc.kill()
+        kill_marked(marker)  # the test failed: its server must not outlive it
+        raise

@@ -25,7 +25,7 @@ def _base(prefix: str) -> str:
 
 def position(prefix: str, joint: str, title: str = "") -> Any:
     """Desired and actual position of one joint."""
-    return rrb.TimeSeriesView(origin=f"{_base(prefix)}position/{joint}", name=f"{title}{joint.upper()} position, desired vs actual (deg)")
+    return rrb.TimeSeriesView(origin=f"{_base(prefix)}position/{joint}", name=f"{title}{joint.upper()} position (deg)")
 
 
 def error(prefix: str, joint: str | None = None, title: str = "") -> Any:
@@ -42,9 +42,17 @@ def payload(prefix: str, title: str = "") -> Any:
     return rrb.TimeSeriesView(origin=f"{_base(prefix)}payload", name=f"{title}payload mass (kg)")
 
 
-def telemetry(prefix: str, title: str = "", contents: Sequence[str] | None = None, what: str = "controller telemetry") -> Any:
-    kw = {"contents": [f"+ $origin/{c}" for c in contents]} if contents else {}
+def telemetry(prefix: str, title: str = "", contents: Sequence[str] | None = None, what: str = "controller telemetry",
+              legend: bool = True) -> Any:
+    """Telemetry entities (all, or ``contents``); ``legend`` False for a panel of many series (their
+    names show on hover), whose legend would cover the data."""
+    kw: dict[str, Any] = {"contents": [f"+ $origin/{c}" for c in contents]} if contents else {}
+    kw["plot_legend"] = rrb.PlotLegend(corner="LeftTop", visible=legend)
     return rrb.TimeSeriesView(origin=f"{_base(prefix)}telemetry", name=f"{title}{what}", **kw)
+
+
+#: Most series a telemetry panel shows with a legend.
+LEGEND_SERIES = 4
 
 
 #: Reach of the TT-3000's T1-T2 arm (link1 0.35 m + link2 0.30 m), for views made without its geometry.
@@ -59,18 +67,28 @@ def arm(prefix: str, title: str = "", reach: float = DEFAULT_REACH_M) -> Any:
     from z = 0 to 0.6 m.  The eye looks at the middle of that cylinder from a three-quarter view above
     it, 3 reaches away (rerun's default camera fits the first frame's bounding box and clips the arm).
     """
-    target = (0.0, 0.0, 0.25)
-    d = 3.0 * reach  # along the direction (0.6, -0.6, 0.53)
+    target = (0.0, 0.0, 0.3)
+    d = 1.7 * reach  # along the direction (0.6, -0.6, 0.53): the arm's cylinder fills the view
     eye = (target[0] + 0.6 * d, target[1] - 0.6 * d, target[2] + 0.53 * d)
-    return rrb.Spatial3DView(origin=f"{_base(prefix)}arm", name=f"{title}arm and payload",
+    return rrb.Spatial3DView(origin=f"{_base(prefix)}arm", name=f"{title}arm and payload", line_grid=False,
                              eye_controls=rrb.EyeControls3D(position=eye, look_target=target, eye_up=(0.0, 0.0, 1.0)))
 
 
-def run_blueprint(prefix: str = "", title: str = "", reach: float = DEFAULT_REACH_M) -> rrb.Blueprint:
-    """One run: per joint position (desired and actual), error, torque, payload, telemetry, the 3D arm."""
-    views = [position(prefix, j, title) for j in JOINTS]
-    views += [error(prefix, None, title), torque(prefix, title), payload(prefix, title), telemetry(prefix, title),
-              arm(prefix, title, reach)]
+def run_blueprint(prefix: str = "", title: str = "", reach: float = DEFAULT_REACH_M,
+                  telemetry_series: dict[str, int] | None = None) -> rrb.Blueprint:
+    """One run: per joint position (desired and actual), error, torque, payload, telemetry, the 3D arm.
+
+    Panel names are short (the run's name is the recording's): a grid cell cuts long titles.
+    ``telemetry_series``: series per telemetry entity; one panel each, with a legend only where it
+    has few series (None: one panel for all)."""
+    views = [position(prefix, j) for j in JOINTS]
+    views += [error(prefix, None), torque(prefix), payload(prefix)]
+    if telemetry_series:
+        views += [telemetry(prefix, "", [name], f"telemetry: {name}", legend=k <= LEGEND_SERIES)
+                  for name, k in telemetry_series.items()]
+    else:
+        views.append(telemetry(prefix))
+    views.append(arm(prefix, "", reach))
     return rrb.Blueprint(rrb.Grid(*views), collapse_panels=True)
 
 

@@ -64,13 +64,34 @@ def kept_rows(values: np.ndarray) -> np.ndarray:
     return np.concatenate([[0], inner, [n - 1]])
 
 
+#: Distinct colours for the series of one telemetry panel (a qualitative palette, readable on dark).
+PALETTE = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
+           (227, 119, 194), (188, 189, 34), (23, 190, 207), (250, 250, 250)]
+
+
+def palette(k: int) -> list[tuple[int, int, int]]:
+    """k distinct colours: the palette, then evenly spaced hues (golden-ratio steps) beyond it."""
+    import colorsys
+
+    out = PALETTE[:k]
+    for i in range(k - len(out)):
+        r, g, b = colorsys.hsv_to_rgb((0.13 + 0.618034 * i) % 1.0, 0.65, 0.95)
+        out.append((int(r * 255), int(g * 255), int(b * 255)))
+    return out
+
+
 def _series(rec: rr.RecordingStream, path: str, t: np.ndarray, values: np.ndarray, names: Sequence[str],
-            colors: Sequence[Sequence[int]], widths: Sequence[float] | None = None) -> None:
-    """Scalars (N, k) of one entity, with the style of its k series (static); constant runs thinned."""
+            colors: Sequence[Sequence[int]], widths: Sequence[float] | None = None, step: bool = False) -> None:
+    """Scalars (N, k) of one entity, with the style of its k series (static); constant runs thinned.
+
+    ``step``: a piecewise-constant signal (the payload mass), drawn as steps (held until the next
+    value) and never averaged over a pixel (rerun's default aggregation would draw a switch as a ramp)."""
     values = np.asarray(values, dtype=float).reshape(t.size, -1)
     rows = kept_rows(values)
+    style = {"interpolation_mode": "StepAfter", "aggregation_policy": "Off"} if step else {}
     rec.log(path, rr.SeriesLines(colors=list(colors), names=list(names),
-                                 widths=list(widths) if widths is not None else [1.5] * len(names)), static=True)
+                                 widths=list(widths) if widths is not None else [1.5] * len(names), **style),
+            static=True)
     rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=t[rows])],
                      columns=rr.Scalars.columns(scalars=values[rows]))
 
@@ -130,12 +151,11 @@ def log_run(
                     [JOINT_COLORS[j]])
             paths += [pos, err]
     _series(rec, f"{base}torque", t, result.tau, [f"{tag}{j} torque (N m)" for j in JOINTS], colors)
-    _series(rec, f"{base}payload/mass", t, result.payload_mass, [f"{tag}payload (kg)"], [(230, 120, 20)])
+    _series(rec, f"{base}payload/mass", t, result.payload_mass, [f"{tag}payload (kg)"], [(230, 120, 20)], step=True)
     paths += [f"{base}torque", f"{base}payload/mass"]
     for name, (names, a) in telemetry_groups(result.telemetry).items():
         k = a.shape[1]
-        palette = colors if k == 2 else [(60, 60, 60)] * k
-        _series(rec, f"{base}telemetry/{name}", t, a, [f"{tag}{n}" for n in names], palette)
+        _series(rec, f"{base}telemetry/{name}", t, a, [f"{tag}{n}" for n in names], colors if k == 2 else palette(k))
         paths.append(f"{base}telemetry/{name}")
     return paths + _log_arm(rec, result, geometry, base)
 
@@ -193,8 +213,9 @@ def write_run_recording(
     its flush waits for ever (rerun-sdk 0.46); here the write is ours and fails with an OSError."""
     rec = rr.RecordingStream("tt3000", recording_id=recording_id(config))
     stream = rec.binary_stream()
-    rec.send_blueprint(run_blueprint(title=title, reach=geometry["l1"] + geometry["l2"]), make_active=False,
-                       make_default=True)
+    groups = {name: a.shape[1] for name, (_names, a) in telemetry_groups(result.telemetry).items()}
+    rec.send_blueprint(run_blueprint(title=title, reach=geometry["l1"] + geometry["l2"], telemetry_series=groups),
+                       make_active=False, make_default=True)
     rec.send_recording_name(title or "tt3000 run")
     log_run(rec, result, geometry)
     data = stream.read(flush=True) or b""

@@ -25,6 +25,7 @@ import urllib.parse
 import urllib.request
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from tt3000.runner.config.errors import InputError
 
@@ -120,13 +121,14 @@ def serve_web(
         _check_port_free(host, p, what)
 
     url = web_url(host, port, grpc_port)
+    exe = _native(exe)
     cmd = [exe, str(path), "--serve-web", "--bind", host, "--web-viewer-port", str(port), "--port", str(grpc_port)]
     err = tempfile.TemporaryFile()
     group: dict[str, object] = {}
     if os.name == "nt":
         group["creationflags"] = subprocess.CREATE_NEW_PROCESS_GROUP  # type: ignore[attr-defined]
-    else:
-        group["start_new_session"] = True  # its own session and process group: Ctrl-C does not reach it
+    else:  # its own session and process group (Ctrl-C does not reach it), ended with this process
+        group["preexec_fn"] = _die_with(os.getpid())
     previous = _install_stop_handlers()
     proc: subprocess.Popen[bytes] | None = None
     try:
@@ -141,8 +143,10 @@ def serve_web(
             except subprocess.TimeoutExpired:
                 continue
             raise ViewerError(f"the rerun web viewer stopped by itself (exit code {rc}): {_tail(err)}")
-    except (KeyboardInterrupt, _Stop):
-        return 0
+    except KeyboardInterrupt:
+        return 130  # as every command ends on Ctrl-C (README's exit codes)
+    except _Stop as stop:
+        return 128 + int(stop.args[0]) if stop.args else 143
     finally:
         _quiet_handlers(previous)  # a second Ctrl-C or SIGTERM must not cut the clean-up short
         try:
@@ -278,6 +282,41 @@ def _stop_group(proc: subprocess.Popen[bytes]) -> None:
                 return
             time.sleep(0.05)
     proc.wait()
+
+
+def _native(wrapper: str) -> str:
+    """The native viewer binary behind rerun-sdk's Python ``rerun`` script, when it is this environment's
+    (one process, which the parent-death signal can reach: the script's own child would outlive it);
+    else the script."""
+    import importlib.util
+
+    if Path(wrapper).parent not in (Path(sys.executable).parent, Path(sysconfig.get_path("scripts"))):
+        return wrapper
+    spec = importlib.util.find_spec("rerun_cli")
+    if spec is not None and spec.origin:
+        exe = Path(spec.origin).parent / ("rerun.exe" if os.name == "nt" else "rerun")
+        if exe.is_file() and os.access(exe, os.X_OK):
+            return str(exe)
+    return wrapper
+
+
+def _die_with(parent: int) -> Any:
+    """preexec_fn of the server: it gets SIGKILL when this process ends, even by SIGKILL (Linux's
+    PR_SET_PDEATHSIG); in a session of its own (Ctrl-C in the terminal does not reach it)."""
+
+    def setup() -> None:
+        os.setsid()
+        if sys.platform.startswith("linux"):
+            try:
+                import ctypes
+
+                ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+            except (OSError, AttributeError):
+                pass
+        if os.getppid() != parent:  # the parent died before the line above
+            os._exit(1)
+
+    return setup
 
 
 def _install_stop_handlers() -> dict[int, object]:

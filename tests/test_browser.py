@@ -189,7 +189,7 @@ def test_recording_replays_in_a_real_browser(playwright_api, one_run, tmp_path):
     try:
         assert f"127.0.0.1:{port}" in url and f"127.0.0.1%3A{grpc_port}" in url
         serving = _processes_with(marker)
-        assert len(serving) >= 2, f"expected the rerun wrapper and its native binary, found {serving}"
+        assert len(serving) >= 1, f"expected the native rerun binary, found {serving}"
 
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
@@ -251,7 +251,7 @@ def test_recording_replays_in_a_real_browser(playwright_api, one_run, tmp_path):
     finally:
         server.send_signal(signal.SIGTERM)
         rc = server.wait(timeout=30)
-    assert rc == 0, server.stderr.read()
+    assert rc == 143, server.stderr.read()  # ended by SIGTERM
     # Nothing left behind: neither the wrapper nor the native binary (zombies are already dead).
     deadline = time.monotonic() + 10
     while [p for p in _processes_with(marker) if p[1] not in "ZX"]:

@@ -153,6 +153,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         steps.append("the same command with --retry-failed    # after fixing what made them fail (see index.csv, "
                      "column message)")
     print_next(*steps)
+    unrecorded = len(outcome.tasks) - len(outcome.rows)
+    unwritten = sum("cannot be written" in str(r.get("message", "")) for r in outcome.rows)
+    if unrecorded or unwritten:  # the disk is full (or a file is in the way): not a result, a fault
+        print(f"tt3000: error: {unrecorded + unwritten} run(s) could not be written (see index.csv, column message); "
+              "free space and rerun the same command to redo them", file=sys.stderr)
+        return 1
     if args.strict and outcome.counts.get("failed"):
         return 1
     if outcome.rows and outcome.counts.get("failed") == len(outcome.rows):  # nothing came of it: not "ok"

@@ -158,7 +158,7 @@ class _Worker:
         if self._state is None:
             try:
                 self._state = np.load(self.log_dir / "state.npy", mmap_mode="r")  # type: ignore[operator]
-            except (OSError, ValueError):
+            except (OSError, ValueError, EOFError):  # EOFError: the file exists, empty yet
                 return -1.0  # no log yet: the worker is still constructing the run
         return float(self._state[1])
 

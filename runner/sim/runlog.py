@@ -100,5 +100,5 @@ class RunLog:
                 for name, file in json.loads(index.read_text(encoding="utf-8")).items():
                     obj.telemetry[name] = np.load(folder / file, mmap_mode="r")
             return obj
-        except (OSError, ValueError):
+        except (OSError, ValueError, EOFError):  # EOFError: a file being created (empty yet)
             return None

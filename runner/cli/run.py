@@ -9,7 +9,7 @@ from typing import Any
 
 from tt3000.runner.cli.common import arg, completes, examples, print_next, raw
 
-EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
+EXIT_OK, EXIT_FAILED = 0, 1
 
 
 def register(sub: Any) -> None:
@@ -69,9 +69,13 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     try:
         res = run_isolated(args.controller, params, scenario, out, record=not args.no_record, csv=args.csv)
-    except Interrupted:
-        print("tt3000: interrupted; partial data kept in " + str(out), file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except Interrupted as exc:
+        from tt3000.runner.config.errors import interruption
+
+        m = exc.result.get("metrics") or {}
+        print(f"tt3000: interrupted ({interruption(exc)}); the run's first {m.get('rows', 0)} rows kept in {out} "
+              "(metrics.json: status failed, ended_by interrupt)", file=sys.stderr)
+        return 128 + getattr(exc, "signum", 2)
     metrics = res["metrics"]
     print_summary(metrics, out)
     return EXIT_OK if metrics["status"] == "ok" else EXIT_FAILED
@@ -85,14 +89,15 @@ def print_summary(metrics: dict[str, Any], out: Path) -> None:
     print(line)
     print(f"{'joint':6} {'rms err (deg)':>14} {'max err (deg)':>14} {'last-period rms':>16} {'rms tau (N m)':>14} {'max tau':>9}")
     for j in ("t1", "t2"):
-        m = metrics[j]
+        m = metrics.get(j) or {}  # a run that never started has no per-joint metrics
 
         def f(v: Any, w: int) -> str:
             return f"{v:{w}.4f}" if isinstance(v, float) else f"{'n/a':>{w}}"
 
-        print(f"{j:6} {f(m['rms_error_deg'], 14)} {f(m['max_error_deg'], 14)} {f(m['rms_error_deg_last_period'], 16)} "
-              f"{f(m['rms_torque'], 14)} {f(m['max_torque'], 9)}")
-    files = [p.name for p in sorted(Path(out).iterdir()) if p.is_file()] if Path(out).is_dir() else []
+        print(f"{j:6} {f(m.get('rms_error_deg'), 14)} {f(m.get('max_error_deg'), 14)} "
+              f"{f(m.get('rms_error_deg_last_period'), 16)} {f(m.get('rms_torque'), 14)} {f(m.get('max_torque'), 9)}")
+    files = [p.name for p in sorted(Path(out).iterdir()) if p.is_file() and not p.name.startswith(".")] \
+        if Path(out).is_dir() else []
     print(f"outputs in {out}: {', '.join(files)}")
     if "recording.rrd" in files:
         print_next(f"tt3000 replay {arg(Path(out) / 'recording.rrd')}        # watch it (--web: in a browser)")

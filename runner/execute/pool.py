@@ -25,6 +25,7 @@ starts in milliseconds with everything imported), spawned otherwise.
 
 from __future__ import annotations
 
+import json
 import math
 import multiprocessing as mp
 import os
@@ -131,7 +132,8 @@ def _die_with_parent(parent: int) -> None:
 
 def _worker_main(conn: Any, parent: int, token: str) -> None:
     _die_with_parent(parent)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides what Ctrl-C does
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # the parent decides what they do
+        signal.signal(sig, signal.SIG_IGN)
     # A session of its own, a subreaper, a token in the environment: the run's processes can be found.
     try:
         os.setsid()
@@ -188,7 +190,7 @@ class _Worker:
         if self._state is None:
             try:
                 self._state = np.load(self.log_dir / "state.npy", mmap_mode="r")  # type: ignore[operator]
-            except (OSError, ValueError):
+            except (OSError, ValueError, EOFError):  # EOFError: the file exists, empty yet
                 return -1.0, 0.0  # no log yet: the worker is still constructing the run
         return float(self._state[1]), float(self._state[3])
 
@@ -212,6 +214,36 @@ class _Worker:
         self.conn.close()
 
 
+_ENDING = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+def _wait_unless_ours(objects: list[Any], timeout: float, busy: list[_Worker]) -> list[Any]:
+    """``wait(objects, timeout)``, with INT, TERM and HUP held meanwhile and then looked at: one that a
+    worker sent (a plug-in signalling its parent) is ignored with a warning; any other is delivered
+    as usual (Ctrl-C).  Off the main thread, or without sigtimedwait, a plain wait."""
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "sigtimedwait"):
+        return wait(objects, timeout=timeout)
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, _ENDING)
+    real: list[int] = []
+    try:
+        ready = wait(objects, timeout=timeout)
+        while True:
+            info = signal.sigtimedwait(_ENDING, 0)
+            if info is None:
+                break
+            sender = next((w for w in busy if w.process.pid == info.si_pid), None)
+            if sender is not None and sender.task is not None:
+                print(f"tt3000: warning: controller {sender.task.controller!r} (worker pid {info.si_pid}) sent "
+                      f"{signal.Signals(info.si_signo).name} to tt3000; ignored", file=sys.stderr)
+            else:
+                real.append(info.si_signo)
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+    for signo in dict.fromkeys(real):
+        signal.raise_signal(signo)  # as if it had arrived now
+    return ready
+
+
 class WorkerPool(Backend):
     """``workers`` isolated local processes; see the module docstring."""
 
@@ -224,6 +256,10 @@ class WorkerPool(Backend):
             _preload()
         self._workers: list[_Worker] = []
         self._tmp: str | None = None
+        #: Ctrl-C (or SIGTERM, SIGHUP) ends the runs in flight as failed with their rows so far (in
+        #: :attr:`salvaged`) instead of abandoning them (``tt3000 run``).
+        self.salvage_interrupted = False
+        self.salvaged: list[dict[str, Any]] = []
 
     def _log_dir(self, task: Task, out_root: str | None) -> Path:
         if out_root is not None:
@@ -271,7 +307,7 @@ class WorkerPool(Backend):
                             self._workers[i] = w = _Worker(self._ctx)
                             w.send(t, out_root, self._log_dir(t, out_root))
                 busy = [w for w in self._workers if w.task is not None]
-                ready = wait([w.conn for w in busy] + [w.process.sentinel for w in busy], timeout=0.25)
+                ready = _wait_unless_ours([w.conn for w in busy] + [w.process.sentinel for w in busy], 0.25, busy)
                 for i, w in enumerate(list(self._workers)):
                     if w.task is None:
                         continue
@@ -300,12 +336,21 @@ class WorkerPool(Backend):
                     w.kill()
                     self._workers[i] = _Worker(self._ctx)
                     yield salvage(task, w.out_root, w.log_dir, why, ended_by)  # type: ignore[arg-type]
+        except KeyboardInterrupt as exc:
+            if self.salvage_interrupted:
+                from tt3000.runner.config.errors import interruption
+
+                self.salvaged = self.interrupt(f"interrupted ({interruption(exc)})")
+            else:
+                self.abort()
+            raise
         except BaseException:
             self.abort()
             raise
 
     def interrupt(self, message: str = "interrupted (Ctrl-C)") -> list[dict[str, Any]]:
-        """End every run in flight now and record it as failed with its rows so far (``tt3000 run``'s Ctrl-C)."""
+        """End every run in flight now and record it as failed with its rows so far, its metrics.json
+        marked ``"ended_by": "interrupt"`` (``tt3000 run``'s Ctrl-C)."""
         out = []
         for w in self._workers:
             if w.task is not None:
@@ -374,11 +419,19 @@ def salvage(task: Task, out_root: str | None, log_dir: Path, why: str,
     metrics["timing"] = {}
     if out_root is not None:
         d = Path(out_root) / task.run_id
-        if task.identity is not None and not (d / RUN_SPEC).is_file():
-            write_run_spec(d, task)
-        if result.n_rows:
-            write_timeseries(d, result, task.csv)
-        write_json(d / "metrics.json", metrics)
+        try:
+            if task.identity is not None and not (d / RUN_SPEC).is_file():
+                write_run_spec(d, task)
+            if result.n_rows:
+                try:
+                    config = json.loads((d / "config.json").read_text(encoding="utf-8"))
+                except (OSError, ValueError):
+                    config = None
+                write_timeseries(d, result, task.csv, config)
+            write_json(d / "metrics.json", metrics)
+        except OSError as exc:  # a full disk: the run stays unfinished (no metrics.json), the command goes on
+            message += f"; its files cannot be written: {exc.strerror or exc}"
+            metrics["message"] = message
     shutil.rmtree(log_dir, ignore_errors=True)
     return {"run_id": task.run_id, "status": "failed", "message": message, "metrics": metrics, "files": None,
             "result": result if task.keep_result else None}
@@ -418,10 +471,13 @@ def run_isolated(controller: str, params: dict[str, Any], scenario: Any, out_dir
     out_dir = Path(out_dir).resolve()
     task = Task.of(out_dir.name, controller, params, scenario, record=record, csv=csv)
     pool = WorkerPool(1)
+    pool.salvage_interrupted = True
     try:
         return next(iter(pool.results([task], str(out_dir.parent))))
-    except KeyboardInterrupt:
-        done = pool.interrupt()
-        raise Interrupted(done[0] if done else {"message": "interrupted"}) from None
+    except KeyboardInterrupt as exc:
+        done = pool.salvaged
+        err = Interrupted(done[0] if done else {"message": "interrupted"})
+        err.signum = getattr(exc, "signum", signal.SIGINT)
+        raise err from None
     finally:
         pool.close()

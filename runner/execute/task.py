@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from tt3000.runner.config.errors import InputError
+from tt3000.runner.config.errors import InputError, safe_str
 from tt3000.runner.config.files import jsonable, write_json
 
 RUN_SPEC = "run.json"
@@ -110,9 +110,14 @@ def execute_task(task: Task, out_root: str | None, return_files: bool = False,
             root = tmp if return_files else out_root
             out_dir = Path(root) / task.run_id if root else None
             if out_dir is not None and task.identity is not None:  # a run of a study: a rerun starts clean
-                if out_dir.exists():
-                    shutil.rmtree(out_dir)
-                write_run_spec(out_dir, task)
+                try:
+                    if out_dir.exists():
+                        shutil.rmtree(out_dir)
+                    write_run_spec(out_dir, task)
+                except OSError as exc:  # a full disk: the run cannot even start (it stays unfinished)
+                    message = f"its files cannot be written: {exc.strerror or exc}"
+                    return {"run_id": task.run_id, "status": "failed", "message": message,
+                            "metrics": failed_metrics(task, message, "runner"), "files": None, "result": None}
             metrics: dict[str, Any]
             result = None
             try:
@@ -124,11 +129,11 @@ def execute_task(task: Task, out_root: str | None, return_files: bool = False,
                 metrics = failed_metrics(task, exc.message, ENDED_BY_LIMIT)
             except InputError as exc:
                 if task.check_only:
-                    return {"run_id": task.run_id, "status": "bad_input", "message": str(exc),
+                    return {"run_id": task.run_id, "status": "bad_input", "message": safe_str(exc),
                             "error": type(exc).__name__, "metrics": None, "files": None, "result": None}
-                metrics = failed_metrics(task, f"bad input: {exc}", "input")
+                metrics = failed_metrics(task, f"bad input: {safe_str(exc)}", "input")
             except Exception as exc:  # noqa: BLE001 - a broken plug-in fails its run only
-                metrics = failed_metrics(task, f"preparing the run raised {type(exc).__name__}: {exc}")
+                metrics = failed_metrics(task, f"preparing the run raised {type(exc).__name__}: {safe_str(exc)}")
             else:
                 if task.check_only:
                     # a configure that raised is the run's own failure: the run records it (config.json too)
@@ -142,11 +147,17 @@ def execute_task(task: Task, out_root: str | None, return_files: bool = False,
                 except Exception as exc:  # noqa: BLE001
                     tb = traceback.format_exception_only(type(exc), exc)[-1].strip()
                     metrics = failed_metrics(task, f"the run raised {tb}", "runner")
-            if out_dir is not None and not (out_dir / "metrics.json").exists():
-                write_json(out_dir / "metrics.json", metrics)
             files = None
-            if return_files and out_dir is not None:
-                files = {p.name: p.read_bytes() for p in sorted(out_dir.iterdir()) if p.is_file()}
+            try:
+                if out_dir is not None and not (out_dir / "metrics.json").exists():
+                    write_json(out_dir / "metrics.json", metrics)
+                if return_files and out_dir is not None:
+                    files = {p.name: p.read_bytes() for p in sorted(out_dir.iterdir()) if p.is_file()}
+            except OSError as exc:  # a full disk, a file-size limit, a directory in a file's place
+                metrics = {**metrics, "status": "failed", "ended_by": metrics.get("ended_by") or "runner",
+                           "message": f"its files cannot be written: {exc.strerror or exc}"
+                                      + (f" ({exc.filename})" if exc.filename else "")}
+                files = None
             return {"run_id": task.run_id, "status": metrics["status"], "message": metrics.get("message", ""),
                     "metrics": metrics, "files": files, "result": result if task.keep_result else None}
         finally:

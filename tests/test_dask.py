@@ -90,3 +90,24 @@ def test_a_file_controller_runs_on_a_local_dask_cluster_and_all_failed_exits_1(t
     capsys.readouterr()
     assert main(["sweep", "--controller", "bad.py:C", *common, "--out", "bad"]) == 1
     assert "every run failed" in capsys.readouterr().err
+
+
+def test_a_plugin_that_swallows_the_watchdog_on_dask_is_ended(tmp_path, monkeypatch, capsys):
+    """Dask runs tasks in threads, where the in-process watchdog cannot stop an update: each task runs
+    in a supervised child process, which is ended past the update limit (its run failed, rows kept)."""
+    pytest.importorskip("dask.distributed")
+    (tmp_path / "stuck.py").write_text(
+        "import time\nfrom tt3000.controllers.pd import PD\n\n\nclass C(PD):\n"
+        "    def update(self, t, dt, state, ref):\n"
+        "        if t >= 0.02:\n"
+        "            while True:\n"
+        "                try:\n                    time.sleep(0.1)\n"
+        "                except BaseException:\n                    pass\n"
+        "        return super().update(t, dt, state, ref)\n")
+    monkeypatch.chdir(tmp_path)
+    code = main(["sweep", "--controller", "stuck.py:C", "--scenario", "suite-nominal", "--set", "duration=0.2",
+                 "--set", "control_dt=0.001", "--backend", "dask", "--workers", "1", "-q", "--out", "s"])
+    assert code == 1  # its only run failed
+    m = json.loads(next((tmp_path / "s" / "runs").glob("*/metrics.json")).read_text())
+    assert m["status"] == "failed" and "did not return from one call" in m["message"], m["message"]
+    assert m["rows"] == 20

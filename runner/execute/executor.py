@@ -52,8 +52,11 @@ class DaskBackend(Backend):
                                  f"{safe_str(exc)[:200]}); start one (dask scheduler) and give its tcp://HOST:PORT, "
                                  "or drop --address for a local dask cluster") from None
         else:
-            self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                         dashboard_address=None)
+            import dask
+
+            with dask.config.set({"distributed.worker.daemon": False}):  # so a worker may start a supervised child
+                self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                             dashboard_address=None)
             self.client = Client(self._cluster)
         self._futures: list[Any] = []
 
@@ -84,7 +87,7 @@ class DaskBackend(Backend):
 
         nonce = f"{os.getpid()}-{time.time_ns()}"
         files = out_root is not None  # the run's files come back to this process, which writes them
-        futs = [self.client.submit(execute_task, t, None, files, key=f"tt3000-{t['run_id']}-{nonce}", pure=False)
+        futs = [self.client.submit(supervised_task, t, files, key=f"tt3000-{t['run_id']}-{nonce}", pure=False)
                 for t in tasks]
         self._futures = futs
         by_key = {f.key: t for f, t in zip(futs, tasks)}
@@ -119,6 +122,32 @@ class DaskBackend(Backend):
             if self._cluster is not None:
                 self._cluster.close()
                 self._cluster = None
+
+
+def supervised_task(task: dict[str, Any], return_files: bool) -> dict[str, Any]:
+    """A task on a dask worker: in a supervised child process (tt3000.runner.execute.pool), as a local
+    sweep runs it, so a plug-in that swallows the watchdog's stop (which works in a main thread only;
+    dask runs tasks in threads), hangs, exits or crashes ends its own run only.  A worker that may
+    not start children (a daemonic dask worker) runs the task in its own thread."""
+    import multiprocessing as mp
+    import shutil
+    import tempfile
+
+    from tt3000.runner.execute.pool import WorkerPool
+
+    if mp.current_process().daemon:
+        return execute_task(task, None, return_files)
+    tmp = tempfile.mkdtemp(prefix="tt3000-dask-")
+    pool = WorkerPool(1)
+    try:
+        res = next(iter(pool.results([task], tmp)))
+        d = Path(tmp) / task["run_id"]
+        if return_files and d.is_dir():
+            res["files"] = {p.name: p.read_bytes() for p in sorted(d.iterdir()) if p.is_file()}
+        return res
+    finally:
+        pool.close()
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def check_executor(backend: str, address: str | None = None) -> None:

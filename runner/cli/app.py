@@ -208,25 +208,132 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _raise_terminated(signum: int, frame: Any) -> None:
+    from tt3000.runner.config.errors import Terminated
+
+    raise Terminated(signum)
+
+
+def _signals() -> dict[int, Any]:
+    """SIGTERM and SIGHUP end a command as Ctrl-C does (runs kept, nothing half-written); a signal that
+    is ignored (nohup) stays ignored.  Returns the handlers replaced, to restore."""
+    import signal
+    import threading
+
+    old: dict[int, Any] = {}
+    if threading.current_thread() is not threading.main_thread():
+        return old
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        if signal.getsignal(sig) == signal.SIG_DFL:
+            old[sig] = signal.signal(sig, _raise_terminated)
+    return old
+
+
+class OutputLost(Exception):
+    """Standard output cannot be written (a full disk, ``> /dev/full``)."""
+
+
+class _GuardedStdout:
+    """sys.stdout while a command runs: a write or flush that fails (full disk) raises OutputLost."""
+
+    def __init__(self, stream: Any) -> None:
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            raise
+        except OSError as exc:
+            _to_devnull()
+            raise OutputLost(f"cannot write the output: {exc.strerror or exc}") from None
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            raise
+        except OSError as exc:
+            _to_devnull()
+            raise OutputLost(f"cannot write the output: {exc.strerror or exc}") from None
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)
+
+
+def _to_devnull() -> None:
+    """Point standard output at /dev/null (the text that could not be written is dropped there), so
+    that Python's own flush at exit has nothing left to fail on."""
+    try:
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, sys.__stdout__.fileno())
+        os.close(fd)
+    except (OSError, ValueError, AttributeError):
+        pass
+
+
+def _flush_stdout() -> None:
+    """Flush standard output now; OutputLost (after pointing it at /dev/null, so that Python's own
+    flush at exit has nothing left to fail on) when it cannot be written.  A closed pipe (``| head``)
+    is BrokenPipeError, handled apart."""
+    sys.stdout.flush()
+
+
 def main(argv: list[str] | None = None) -> int:
     with command_env():
         return _main(argv)
 
 
 def _main(argv: list[str] | None) -> int:
+    import signal
+
+    from tt3000.runner.config.errors import PluginExit, interruption, signal_of, unwatch_sigint, watch_sigint
+
+    old = _signals()
+    sigint = watch_sigint()
+    stdout, sys.stdout = sys.stdout, _GuardedStdout(sys.stdout)
     try:
         parser = build_parser()
-        args = parser.parse_args(argv)
-        return int(args.func(args))
+        try:
+            args = parser.parse_args(argv)  # --help and --version exit here (SystemExit 0)
+        except SystemExit:
+            _flush_stdout()
+            raise
+        try:
+            code = int(args.func(args))
+        except SystemExit as exc:  # plug-in code in this process: a failed run, never the plug-in's exit code
+            raise PluginExit(f"plug-in code called sys.exit({exc.code!r})") from None
+        _flush_stdout()
+        return code
+    except OutputLost as exc:
+        print(f"tt3000: error: {exc}", file=sys.stderr)
+        return EXIT_FAILED
     except InputError as exc:
         print(f"tt3000: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
-    except KeyboardInterrupt:
-        print("tt3000: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except PluginExit as exc:
+        print(f"tt3000: error: {exc}; the run failed", file=sys.stderr)
+        return EXIT_FAILED
     except BrokenPipeError:  # output piped into e.g. head
         sys.stderr.close()
         return EXIT_OK
+    except OSError as exc:  # a full disk, a file-size limit, a read-only file system, a directory in the way
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"tt3000: error: cannot write {where}{exc.strerror or exc}; what finished before is kept (free space "
+              "or choose another --out, then rerun)", file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt as exc:
+        how = interruption(exc)
+        print("tt3000: interrupted" + ("" if how == "Ctrl-C" else f" ({how})"), file=sys.stderr)
+        return 128 + signal_of(exc)
+    finally:
+        files = sys.modules.get("tt3000.runner.config.files")  # not imported: nothing was locked
+        if files is not None:
+            files.release_all_out_dirs()
+        unwatch_sigint(sigint)
+        sys.stdout = stdout
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
 
 
 if __name__ == "__main__":

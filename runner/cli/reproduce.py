@@ -56,8 +56,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
     overrides = parse_overrides(args.set)
     gains = reproduce.check_inputs(overrides, args.params_file)
-    if args.workers < 1:
-        raise InputError(f"--workers {args.workers}: expected an integer >= 1")
+    from tt3000.runner.studies.sweep import MAX_WORKERS
+
+    if not 1 <= args.workers <= MAX_WORKERS:
+        raise InputError(f"--workers {args.workers}: expected an integer from 1 to {MAX_WORKERS} (as for sweep)")
     if args.long_cycles is not None and not args.full:
         raise InputError("--long-cycles: only with --full (the default mode has no long runs)")
     cycles = reproduce.LONG_CYCLES if args.long_cycles is None else args.long_cycles
@@ -74,14 +76,17 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     try:
         specs, outcomes, elapsed = reproduce.run(out, overrides, gains, executor, bar.update,
                                                   record=args.per_run_recordings, full=args.full, cycles=cycles)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        from tt3000.runner.config.errors import interruption, signal_of
+
         executor.abort()
         bar.close()
         kept, removed = reproduce.discard_unfinished(out / "runs")
-        print(f"tt3000: interrupted; {kept} finished run(s) kept in {out / 'runs'}"
+        how = interruption(exc)
+        print(f"tt3000: interrupted{'' if how == 'Ctrl-C' else f' ({how})'}; {kept} finished run(s) kept in {out / 'runs'}"
               + (f", {removed} unfinished removed" if removed else "")
               + "; no report was written (rerun reproduce with a new --out)", file=sys.stderr)
-        return 130
+        return 128 + signal_of(exc)
     executor.close()
     bar.close()
     summary = reproduce.write_products(out, specs, outcomes, overrides, elapsed, gains, args.full, cycles)

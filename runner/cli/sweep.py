@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import signal
 import sys
 from typing import Any
 
@@ -97,24 +98,42 @@ def flags_of(args: argparse.Namespace) -> Any:
 def cmd_sweep(args: argparse.Namespace) -> int:
     from tt3000.runner.config.errors import InputError
     from tt3000.runner.config.files import check_out_dir
-    from tt3000.runner.studies.sweep import build_spec, plan, run_sweep, spec_from_file
+    from tt3000.runner.studies.sweep import (
+        build_spec,
+        count_runs,
+        deterministic_cases,
+        iter_plan,
+        run_sweep,
+        spec_from_file,
+    )
 
     raw_spec, base = spec_from_file(args.file) if args.file else ({}, None)
     spec = build_spec(raw_spec, base, flags_of(args))
     workers = args.workers if args.workers is not None else raw_spec.get("workers", os.cpu_count() or 1)
     backend = args.backend or raw_spec.get("backend", "local")
     address = args.address or raw_spec.get("address")
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise InputError(f"--workers {workers!r}: expected an integer >= 1")
-    if args.dry_run:
-        tasks = plan(spec)
-        print(f"{len(tasks)} runs ({len(spec.controllers)} controllers, {len(spec.scenarios)} scenarios, "
+    from tt3000.runner.studies.sweep import MAX_WORKERS
+
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
+        raise InputError(f"--workers {workers!r}: expected an integer from 1 to {MAX_WORKERS}")
+    same = deterministic_cases(spec)
+    if same:
+        print(f"tt3000: warning: {len(same)} case(s) have no randomness (noise.q_std and noise.qd_std are 0), so their "
+              f"{len(spec.seeds)} replicates give identical results and the intervals are +- 0: "
+              f"{', '.join(same[:4])}{' ...' if len(same) > 4 else ''}; give them noise (--set noise.q_std=...) "
+              "or run one replicate (--seeds 1)", file=sys.stderr)
+    if args.dry_run:  # every input checked as the sweep would, the runs counted, only the first ten planned
+        import itertools
+
+        n = count_runs(spec)
+        tasks = list(itertools.islice(iter_plan(spec), 10))
+        print(f"{n} runs ({len(spec.controllers)} controllers, {len(spec.scenarios)} scenarios, "
               f"{len(spec.seeds)} replicates, grids included)")
-        for t in tasks[:10]:
+        for t in tasks:
             print(f"  {t.study['entry']} on {t.study['case']}, replicate {t.study['replicate']}: seed {t.study['seed']}, "
                   f"{t.run_id}")
-        if len(tasks) > 10:
-            print(f"  ... and {len(tasks) - 10} more")
+        if n > len(tasks):
+            print(f"  ... and {n - len(tasks)} more")
         print_next("the same command without --dry-run")
         return 0
     out = check_out_dir(args.out)
@@ -126,14 +145,24 @@ def cmd_sweep(args: argparse.Namespace) -> int:
           f"skipped {outcome.skipped} finished; {outcome.elapsed:.1f} s")
     print(f"outputs in {out}: {', '.join(p.name for p in outcome.index)}, sweep.json, runs/")
     if outcome.interrupted:
-        print(f"tt3000: interrupted; {len(outcome.tasks) - len(outcome.rows)} runs not done; "
+        how = "" if outcome.signum in (0, 2) else f" ({signal.Signals(outcome.signum).name})"
+        print(f"tt3000: interrupted{how}; {len(outcome.tasks) - len(outcome.rows)} runs not done; "
               "rerun the same command to resume", file=sys.stderr)
-        return 130
+        return 128 + (outcome.signum or 2)
     steps = [f"tt3000 leaderboard {arg(out)}        # statistics, ranking and robustness"]
     if outcome.counts.get("failed"):
         steps.append("the same command with --retry-failed    # after fixing what made them fail (see index.csv, "
                      "column message)")
     print_next(*steps)
+    unrecorded = len(outcome.tasks) - len(outcome.rows)
+    unwritten = sum("cannot be written" in str(r.get("message", "")) for r in outcome.rows)
+    if unrecorded or unwritten:  # the disk is full (or a file is in the way): not a result, a fault
+        print(f"tt3000: error: {unrecorded + unwritten} run(s) could not be written (see index.csv, column message); "
+              "free space and rerun the same command to redo them", file=sys.stderr)
+        return 1
     if args.strict and outcome.counts.get("failed"):
+        return 1
+    if outcome.rows and outcome.counts.get("failed") == len(outcome.rows):  # nothing came of it: not "ok"
+        print(f"tt3000: every run failed ({len(outcome.rows)}); see index.csv, column message", file=sys.stderr)
         return 1
     return 0

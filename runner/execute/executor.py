@@ -13,12 +13,14 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from tt3000.runner.config.errors import InputError
+from tt3000.runner.config.errors import InputError, safe_str
 from tt3000.runner.config.files import write_json
 from tt3000.runner.execute.pool import WorkerPool
 from tt3000.runner.execute.task import Backend, Task, execute_task, failed_metrics, write_files, write_run_spec
 
 BACKENDS = ("local", "dask")
+#: Seconds to wait for a dask scheduler at --address.
+DASK_CONNECT_TIMEOUT_S = 10
 
 
 class SerialBackend(Backend):
@@ -41,20 +43,51 @@ class DaskBackend(Backend):
                 "install the extra: pip install 'tt3000-bench[dask]' (or use --backend local)"
             ) from None
         self._cluster = None
+        self.client = None
         if address:
-            self.client = Client(address, timeout="30s")
+            try:
+                self.client = Client(address, timeout=f"{DASK_CONNECT_TIMEOUT_S}s")
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise InputError(f"--address {address!r}: cannot reach a dask scheduler there ({type(exc).__name__}: "
+                                 f"{safe_str(exc)[:200]}); start one (dask scheduler) and give its tcp://HOST:PORT, "
+                                 "or drop --address for a local dask cluster") from None
         else:
-            self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                         dashboard_address=None)
+            import dask
+
+            with dask.config.set({"distributed.worker.daemon": False}):  # so a worker may start a supervised child
+                self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                             dashboard_address=None)
             self.client = Client(self._cluster)
         self._futures: list[Any] = []
+
+    def check_files(self, tasks: list[Task]) -> None:
+        """InputError unless every file-based controller of ``tasks`` is at the same path on every worker
+        (a local cluster shares this machine's files; remote workers may not)."""
+        from tt3000.runner.config.params import file_of_spec
+
+        files = sorted({f for f in (file_of_spec(t.controller) for t in tasks) if f is not None})
+        if not files or self.client is None:
+            return
+
+        def missing(paths: list[str]) -> list[str]:
+            return [p for p in paths if not os.path.isfile(p)]
+
+        try:
+            per_worker = self.client.run(missing, files)
+        except Exception as exc:  # noqa: BLE001 - the workers cannot be asked: refuse rather than fail every run
+            raise InputError(f"the dask workers cannot be asked whether they hold {files[0]!r}: {safe_str(exc)}") from None
+        absent = sorted({p for ps in per_worker.values() for p in ps})
+        if absent:
+            raise InputError(f"controller file {absent[0]!r} is not on the dask workers ({len(per_worker)} asked); copy "
+                             "it to the same path on every worker machine, install it as a package with a "
+                             "tt3000.controllers entry point, or use --backend local")
 
     def results(self, tasks: list[Task], out_root: str | None) -> Iterator[dict[str, Any]]:
         from dask.distributed import as_completed
 
         nonce = f"{os.getpid()}-{time.time_ns()}"
         files = out_root is not None  # the run's files come back to this process, which writes them
-        futs = [self.client.submit(execute_task, t, None, files, key=f"tt3000-{t.run_id}-{nonce}", pure=False)
+        futs = [self.client.submit(supervised_task, t, files, key=f"tt3000-{t.run_id}-{nonce}", pure=False)
                 for t in tasks]
         self._futures = futs
         by_key = {f.key: t for f, t in zip(futs, tasks)}
@@ -65,7 +98,7 @@ class DaskBackend(Backend):
                     res = fut.result()
                 except Exception as exc:  # noqa: BLE001 - a lost worker or a serialisation error
                     res = {"run_id": t.run_id, "status": "failed", "crashed": True,
-                           "message": f"dask could not run it: {type(exc).__name__}: {exc}"}
+                           "message": f"dask could not run it: {type(exc).__name__}: {safe_str(exc)}"}
                 yield res
         except BaseException:
             self.abort()
@@ -89,6 +122,32 @@ class DaskBackend(Backend):
             if self._cluster is not None:
                 self._cluster.close()
                 self._cluster = None
+
+
+def supervised_task(task: Task, return_files: bool) -> dict[str, Any]:
+    """A task on a dask worker: in a supervised child process (tt3000.runner.execute.pool), as a local
+    sweep runs it, so a plug-in that swallows the watchdog's stop (which works in a main thread only;
+    dask runs tasks in threads), hangs, exits or crashes ends its own run only.  A worker that may
+    not start children (a daemonic dask worker) runs the task in its own thread."""
+    import multiprocessing as mp
+    import shutil
+    import tempfile
+
+    from tt3000.runner.execute.pool import WorkerPool
+
+    if mp.current_process().daemon:
+        return execute_task(task, None, return_files)
+    tmp = tempfile.mkdtemp(prefix="tt3000-dask-")
+    pool = WorkerPool(1)
+    try:
+        res = next(iter(pool.results([task], tmp)))
+        d = Path(tmp) / task.run_id
+        if return_files and d.is_dir():
+            res["files"] = {p.name: p.read_bytes() for p in sorted(d.iterdir()) if p.is_file()}
+        return res
+    finally:
+        pool.close()
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def check_executor(backend: str, address: str | None = None) -> None:

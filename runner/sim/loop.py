@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 
 from tt3000.controllers.base import JointState, Reference
+from tt3000.runner.config.errors import safe_str
 from tt3000.runner.config.scenario import Scenario
 from tt3000.runner.sim.actuator import Actuator, Sensor
 from tt3000.runner.sim.limits import ENDED_BY_LIMIT, Limits, Stopped, Watchdog
@@ -204,8 +205,19 @@ class Session:
         call are logged; a value of another type or shape ends the run as failed, naming the key.
         """
         if tel:
-            self._record_telemetry(row, tel)
+            self.record_telemetry(row, tel)
         self.log.state[ROWS] = row + 1
+
+    def record_telemetry(self, row: int, tel: Any) -> None:
+        """Log the telemetry of period ``row``; its own code that raises (``__array__``, ``__getitem__``,
+        ``__len__`` ...) ends the run as failed, naming the controller."""
+        try:
+            self._record_telemetry(row, tel)
+        except Stop:
+            raise
+        except Exception as exc:  # noqa: BLE001 - the limits' Stopped is a BaseException: it goes on
+            raise Stop("failed", f"{self.label}: its telemetry raised {type(exc).__name__} when read at "
+                                 f"t = {self.t_all[row]:.4f} s: {safe_str(exc)}", exc) from None
 
     def _record_telemetry(self, row: int, tel: Any) -> None:
         log = self.tel_log
@@ -222,7 +234,17 @@ class Session:
                 if not isinstance(k, str) or a is None or a.dtype.kind not in "fiub":
                     raise Stop("failed", f"{self.label}: telemetry '{k}' is {type(v).__name__}, expected a real number "
                                          "or an array of real numbers")
+                if not k or len(k) > 200 or any(not c.isprintable() or c in ',"' for c in k):
+                    raise Stop("failed", f"{self.label}: telemetry key {k[:60]!r} is not a usable column name; a key "
+                                         "is 1 to 200 printable characters without a comma or a double quote")
                 shapes[k] = a.shape
+            columns: dict[str, str] = {}
+            for k, shape in shapes.items():  # the time series' columns must not collide (x/0 of x)
+                for c in ([k] if shape == () or len(shape) == 0 else [f"{k}/{i}" for i in range(int(np.prod(shape)))]):
+                    if c in columns:
+                        raise Stop("failed", f"{self.label}: telemetry keys {columns[c]!r} and {k!r} both make the "
+                                             f"column {c!r}; rename one")
+                    columns[c] = k
             self.log.add_telemetry_all(shapes)
             self._tel_shapes = shapes
         elif not isinstance(tel, Mapping):
@@ -472,10 +494,10 @@ def simulate(
         if ctrl_c.real(exc):
             raise
         stage = "configure/reset" if configure else "reset"
-        return s.result("failed", f"{label} raised {type(exc).__name__} in {stage}: {exc}", time.perf_counter() - wall0)
+        return s.result("failed", f"{label} raised {type(exc).__name__} in {stage}: {safe_str(exc)}", time.perf_counter() - wall0)
 
     update, telemetry = controller.update, controller.telemetry
-    observe, check, act, record = s.observe, s.torque, s.act, s._record_telemetry
+    observe, check, act, record = s.observe, s.torque, s.act, s.record_telemetry
     monotonic = time.monotonic
     perf = time.perf_counter
     thread_time = time.thread_time
@@ -511,7 +533,7 @@ def simulate(
             if ctrl_c.real(exc):
                 raise
             what = " (not a Ctrl-C: the controller raised it itself)" if isinstance(exc, KeyboardInterrupt) else ""
-            raise Stop("failed", f"{label} raised {type(exc).__name__}{what}: {exc}", exc) from None
+            raise Stop("failed", f"{label} raised {type(exc).__name__}{what}: {safe_str(exc)}", exc) from None
         finally:
             call[0] = 0.0
             state[UPDATE_STARTED] = 0.0
@@ -546,4 +568,8 @@ def simulate(
         exc.result = s.result("failed", "interrupted (Ctrl-C)", time.perf_counter() - wall0,  # type: ignore[attr-defined]
                               ended_by="interrupt")
         raise
+    if status == "ok" and s.row < s.n_ctrl:  # e.g. the plug-in unhooked MuJoCo's control callback
+        status, message, ended_by = "failed", (f"{label}: only {s.row} of {s.n_ctrl} control periods ran (the control "
+                                               "callback was not called; did the controller call "
+                                               "mujoco.set_mjcb_control?)"), "controller"
     return s.result(status, message, time.perf_counter() - wall0, ended_by=ended_by)

@@ -11,6 +11,7 @@ runs), its simulated time, and its CPU-time limit (tt3000.runner.sim.limits).
 from __future__ import annotations
 
 import json
+import os
 import re
 import shutil
 from pathlib import Path
@@ -29,6 +30,22 @@ def _file_name(name: str) -> str:
     return "tel-" + re.sub(r"[^A-Za-z0-9_.-]", "_", name)[:60]
 
 
+def _reserve(path: Path) -> None:
+    """Allocate the whole file now: a full disk is an OSError here, not a SIGBUS when a row is written
+    into a page the file system cannot back."""
+    import errno
+    import os
+
+    with open(path, "r+b") as f:
+        try:
+            os.posix_fallocate(f.fileno(), 0, os.fstat(f.fileno()).st_size)
+        except OSError as exc:
+            if exc.errno not in (errno.EOPNOTSUPP, errno.ENOSYS, errno.EINVAL):
+                raise
+        except AttributeError:  # no posix_fallocate on this platform
+            pass
+
+
 class RunLog:
     """Arrays (n_ctrl, ...) of one run, and its state; in memory (``folder`` None) or in files."""
 
@@ -44,7 +61,14 @@ class RunLog:
     def _new(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
         if self.folder is None:
             return np.zeros(shape)
-        return np.lib.format.open_memmap(self.folder / f"{name}.npy", mode="w+", dtype=np.float64, shape=shape)
+        # Made under a temporary name and renamed into place: a supervising process reading the log
+        # (pool.py, RunLog.open) sees the file whole or not at all, never empty or without its data.
+        path = self.folder / f"{name}.npy"
+        tmp = self.folder / f".{name}.npy.tmp"
+        arr = np.lib.format.open_memmap(tmp, mode="w+", dtype=np.float64, shape=shape)
+        _reserve(tmp)
+        os.replace(tmp, path)  # the map stays on the same file
+        return arr
 
     def add_telemetry(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
         """A new telemetry array (n_ctrl, *shape); in files, the index of names is rewritten atomically."""
@@ -86,5 +110,5 @@ class RunLog:
                 for name, file in json.loads(index.read_text(encoding="utf-8")).items():
                     obj.telemetry[name] = np.load(folder / file, mmap_mode="r")
             return obj
-        except (OSError, ValueError):
+        except (OSError, ValueError, EOFError):  # EOFError: a file being created (empty yet)
             return None

@@ -8,24 +8,33 @@ index columns are documented in docs/sweep.md.
 
 from __future__ import annotations
 
-import copy
 import hashlib
 import itertools
+import json
 import math
 import re
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from tt3000.runner.config.assign import parse_assignments, parse_overrides, parse_params
-from tt3000.runner.config.errors import InputError, RegistryError
-from tt3000.runner.config.files import canonical, jsonable, prepare_out_dir, read_toml_table, write_json
+from tt3000.runner.config.errors import InputError, OutputError, RegistryError, signal_of
+from tt3000.runner.config.files import (
+    canonical,
+    jsonable,
+    prepare_out_dir,
+    read_toml_table,
+    release_out_dir,
+    write_json,
+)
 from tt3000.runner.config.params import (
     check_param_value,
+    file_of_spec,
     is_registered_name,
     load_params_file,
+    normalise_spec,
     read_params_file,
     same_controller,
 )
@@ -273,7 +282,8 @@ def _controller_entries(raw: Any, base: Path | None, where: str) -> list[SweepEn
         spec = _text(item["spec"], w, "spec", MAX_SPEC).strip()
         if ".py:" in spec and base is not None and not Path(spec.rpartition(":")[0]).is_absolute():
             spec = f"{_resolve_path(spec.rpartition(':')[0], base)}:{spec.rpartition(':')[2]}"
-        label = _text(item.get("label", item["spec"]), w, "label", MAX_LABEL if "label" in item else MAX_SPEC)
+        label = _text(item["label"], w, "label", MAX_LABEL) if "label" in item else _label_of(item["spec"])
+        spec = _spec_of(spec)
         params = _params_table(item, "params", w)
         grid = _params_table(item, "param_grid", w, grid=True)
         pf = item.get("params_file")
@@ -281,6 +291,21 @@ def _controller_entries(raw: Any, base: Path | None, where: str) -> list[SweepEn
             pf = _resolve_path(_text(pf, w, "params_file", 4096), base)
         out.append(SweepEntry(spec, label, params, grid, pf))
     return out
+
+
+def _spec_of(spec: str) -> str:
+    """A controller spec as the sweep runs it: a file-based one with its file's absolute path, so that
+    how the path was spelled changes neither the run ids nor where a worker finds it."""
+    return normalise_spec(spec) if file_of_spec(spec) is not None else spec.strip()
+
+
+def _label_of(spec: str) -> str:
+    """The default label of a controller entry: the spec, or for a file-based one ``file.py:Class``
+    (the same for every spelling of the path)."""
+    f = file_of_spec(spec)
+    if f is None:
+        return spec
+    return f"{Path(f).name}:{spec.strip().rpartition(':')[2].strip()}"
 
 
 def _run_settings(raw: dict[str, Any], a: SweepFlags | None, where: str) -> tuple[int | None, str, str | None]:
@@ -329,9 +354,9 @@ def build_spec(raw: dict[str, Any] | None = None, base: Path | None = None, flag
     desc = _text(raw.get("description", ""), where, "description", MAX_DESCRIPTION, empty=True, lines=True)
     # controllers
     if a is not None and a.controller:
-        entries = [SweepEntry(s, s) for s in a.controller]
         for s in a.controller:
             _text(s, "--controller", "spec", MAX_SPEC)
+        entries = [SweepEntry(_spec_of(s), _label_of(s)) for s in a.controller]
     elif "controllers" in raw:
         entries = _controller_entries(raw["controllers"], base, where)
     else:
@@ -388,7 +413,11 @@ def build_spec(raw: dict[str, Any] | None = None, base: Path | None = None, flag
     if a is not None and a.seeds is not None:
         seeds = parse_seeds(a.seeds, "--seeds")
     else:
-        seeds = parse_seeds(raw.get("seeds", 1), f"{where}: 'seeds'")
+        value = raw.get("seeds", 1)
+        if isinstance(value, str):  # text is for the command line; a file gives the TOML value itself
+            raise InputError(f"{where}: 'seeds' = {_short(value)} is a string; give a count (seeds = 3) or a list of "
+                             "labels (seeds = [0, 5, 9])")
+        seeds = parse_seeds(value, f"{where}: 'seeds'")
     if a is not None and a.master_seed is not None:
         master, m_where = a.master_seed, "--master-seed"
     else:
@@ -438,10 +467,16 @@ def plan(spec: SweepSpec) -> list[Task]:
 
     Order: controller entries, their parameter grid, scenarios, the scenario grid, replicates.
     """
-    tasks: list[Task] = []
-    seen: set[str] = set()
-    scen_cache: dict[tuple[str, str], Any] = {}
-    set_points = _grid_points(spec.set_grid)
+    return list(iter_plan(spec))
+
+
+def _dumps(x: Any) -> str:
+    """:func:`canonical` of a value that is already plain JSON (no numpy, no non-finite floats)."""
+    return json.dumps(x, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def _entry_points(spec: SweepSpec) -> Iterator[tuple[SweepEntry, dict[str, Any], dict[str, Any], str]]:
+    """(entry, params, grid point, entry name) of every controller point, each constructed once (bad input raises)."""
     for entry in spec.controllers:
         base_params = {**(load_params_file(entry.params_file, entry.spec) if entry.params_file else {}), **entry.params}
         for ppoint in _grid_points(entry.param_grid):
@@ -454,35 +489,86 @@ def plan(spec: SweepSpec) -> list[Task]:
             except Stopped as exc:
                 raise InputError(f"{exc.message}; the sweep did not start") from None
             entry_name = entry.label + (f"[{','.join(f'{k}={compact(v)}' for k, v in ppoint.items())}]" if ppoint else "")
-            for sel in spec.scenarios:
-                for spoint in set_points:
-                    overrides = {**spec.set, **spoint}
-                    key = (sel, canonical(overrides))
-                    if key not in scen_cache:
-                        scen_cache[key] = load_scenario(sel, overrides)
-                    scenario = scen_cache[key]
-                    name = scenario.name
-                    case = name + (f"[{','.join(f'{k}={compact(v)}' for k, v in spoint.items())}]" if spoint else "")
-                    for rep in spec.seeds:
-                        data = copy.deepcopy(scenario.data)
-                        data["seed"] = derive_seed(spec.master_seed, data, rep) if spec.seed_rule == "derived" else int(rep)
-                        identity = {
-                            "label": entry.label, "controller": entry.spec, "params": params,
-                            "scenario": data, "replicate": rep,
-                        }
-                        digest = hashlib.sha256(canonical(identity).encode()).hexdigest()
-                        run_id = f"{slug(entry.label, 24)}--{slug(name, 40)}--r{rep}--{digest[:10]}"
-                        if run_id in seen:
-                            continue  # the same run listed twice (e.g. a scenario named twice)
-                        seen.add(run_id)
-                        tasks.append(Task(
-                            run_id, entry.spec, params, data, scenario.source, name, identity=identity,
-                            record=spec.record, csv=spec.csv,
-                            study={"entry": entry_name, "case": case, "label": entry.label, "param_point": ppoint,
-                                   "set_point": spoint, "overrides": overrides, "group": group_of(name) or "other",
-                                   "replicate": rep, "seed": data["seed"]},
-                        ))
-    return tasks
+            yield entry, params, ppoint, entry_name
+
+
+def _case_points(spec: SweepSpec, cache: dict[tuple[str, str], Any]) -> Iterator[tuple[str, dict[str, Any], Any]]:
+    """(selector, scenario grid point, (scenario, its data, canonical data without the seed, plain JSON data))
+    of every case."""
+    for sel in spec.scenarios:
+        for spoint in _grid_points(spec.set_grid):
+            overrides = {**spec.set, **spoint}
+            key = (sel, canonical(overrides))
+            if key not in cache:
+                scenario = load_scenario(sel, overrides)
+                raw = scenario.data
+                plain = jsonable(raw)
+                cache[key] = (scenario, raw, _dumps({k: v for k, v in plain.items() if k != "seed"}), plain)
+            yield sel, spoint, cache[key]
+
+
+def deterministic_cases(spec: SweepSpec) -> list[str]:
+    """The scenarios (with their grid point) of a sweep of more than one replicate whose replicates cannot
+    differ: no sensor noise, the only randomness a scenario has (its seed feeds nothing else)."""
+    if len(spec.seeds) < 2:
+        return []
+    out = []
+    for _sel, spoint, (scenario, _raw, _canon, plain) in _case_points(spec, {}):
+        noise = plain.get("noise", {})
+        if not any(float(x) for key in ("q_std", "qd_std") for x in noise.get(key, [])):
+            name = scenario.name + (f"[{','.join(f'{k}={compact(v)}' for k, v in spoint.items())}]" if spoint else "")
+            out.append(name)
+    return list(dict.fromkeys(out))
+
+
+def count_runs(spec: SweepSpec) -> int:
+    """The number of runs :func:`plan` returns (duplicates dropped), validating every controller point
+    and scenario as it does, without planning the runs (a dry run of a large sweep)."""
+    cache: dict[tuple[str, str], Any] = {}
+    cases = {c[2][2] for c in _case_points(spec, cache)}
+    points: dict[int, set[str]] = {}
+    for entry, params, _point, _name in _entry_points(spec):
+        points.setdefault(id(entry), set()).add(_dumps(jsonable(params)))
+    return sum(len(v) for v in points.values()) * len(cases) * len(spec.seeds)
+
+
+def iter_plan(spec: SweepSpec) -> Iterator[Task]:
+    """The tasks of :func:`plan`, one at a time."""
+    seen: set[str] = set()
+    cache: dict[tuple[str, str], Any] = {}
+    cases = None
+    for entry, params, ppoint, entry_name in _entry_points(spec):
+        plain_params = jsonable(params)
+        if cases is None:
+            cases = list(_case_points(spec, cache))
+        for _sel, spoint, (scenario, base, canon_wo_seed, plain) in cases:
+            overrides = {**spec.set, **spoint}
+            name = scenario.name
+            case = name + (f"[{','.join(f'{k}={compact(v)}' for k, v in spoint.items())}]" if spoint else "")
+            for rep in spec.seeds:
+                data = dict(base)  # shallow: the nested tables are shared and never changed
+                if spec.seed_rule == "derived":
+                    text = f'tt3000-seed|{int(spec.master_seed)}|{{"replicate":{int(rep)},"scenario":{canon_wo_seed}}}'
+                    data["seed"] = int.from_bytes(hashlib.sha256(text.encode()).digest()[:4], "big") & 0x7FFFFFFF
+                else:
+                    data["seed"] = int(rep)
+                identity = {
+                    "label": entry.label, "controller": entry.spec, "params": params,
+                    "scenario": data, "replicate": rep,
+                }
+                digest = hashlib.sha256(_dumps({**identity, "params": plain_params,
+                                                "scenario": {**plain, "seed": data["seed"]}}).encode()).hexdigest()
+                run_id = f"{slug(entry.label, 24)}--{slug(name, 40)}--r{rep}--{digest[:10]}"
+                if run_id in seen:
+                    continue  # the same run listed twice (e.g. a scenario named twice)
+                seen.add(run_id)
+                yield Task(
+                    run_id, entry.spec, params, data, scenario.source, name, identity=identity,
+                    record=spec.record, csv=spec.csv,
+                    study={"entry": entry_name, "case": case, "label": entry.label, "param_point": ppoint,
+                           "set_point": spoint, "overrides": overrides, "group": group_of(name) or "other",
+                           "replicate": rep, "seed": data["seed"]},
+                )
 
 
 @dataclass
@@ -494,6 +580,8 @@ class SweepOutcome:
     interrupted: bool
     elapsed: float
     index: list[Path]
+    #: The signal that interrupted the sweep (2 for Ctrl-C, 15 SIGTERM, 1 SIGHUP), 0 if none.
+    signum: int = 0
 
     @property
     def counts(self) -> dict[str, int]:
@@ -517,14 +605,59 @@ def run_sweep(
     on_result: Callable[[dict[str, Any]], None] | None = None,
 ) -> SweepOutcome:
     """Run (or resume) a sweep into ``out``; write the manifest, the run directories and the index."""
-    out = Path(out)
     tasks = plan(spec)
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise InputError(f"--workers {workers!r}: expected an integer >= 1")
     check_executor(backend, address)  # a bad backend is bad input: nothing written
-    # A new or empty directory, or a sweep's own (it resumes); anything else only with --force.
-    prepare_out_dir(out, fresh=not (out / MANIFEST).is_file(), force=force,
-                    what="files but no sweep.json (it is not a sweep's directory)")
+    be: Backend | None = None
+    if backend == "dask":  # a scheduler that cannot be reached, a controller file the workers lack: nothing written
+        be = make_executor(backend, workers, address)
+        try:
+            be.check_files(tasks)  # type: ignore[attr-defined]
+        except BaseException:
+            be.close()
+            raise
+    # A new or empty directory, or this sweep's own (it resumes); anything else only with --force.
+    # Locked while the sweep writes it; absolute, so that a plug-in changing the working directory
+    # does not move it.
+    try:
+        out = prepare_out_dir(out, fresh=True, force=force,
+                              what="files but no sweep.json (it is not a sweep's directory)",
+                              reuse=lambda d: _same_sweep(d, tasks, spec)).absolute()
+    except BaseException:
+        if be is not None:
+            be.close()
+        raise
+    try:
+        return _run_locked(spec, tasks, out, workers, backend, address, force, retry_failed, progress, stream,
+                           on_result, be)
+    finally:
+        release_out_dir(out)
+
+
+def _same_sweep(d: Path, tasks: list[dict[str, Any]], spec: SweepSpec) -> bool:
+    """Whether directory ``d`` is this sweep's own (a resume): its sweep.json plans the same runs.
+    False when it holds no sweep.json; OutputError when it holds another sweep's."""
+    path = d / MANIFEST
+    if not path.is_file():
+        return False
+    try:
+        stored = json.loads(path.read_text(encoding="utf-8"))
+        runs = stored.get("runs") if isinstance(stored, dict) else None
+    except (OSError, ValueError, RecursionError):
+        runs = None
+    if isinstance(runs, list) and sorted(map(str, runs)) == sorted(t.run_id for t in tasks):
+        return True
+    meta = stored.get("sweep") if isinstance(runs, list) else None
+    other = meta.get("name", "?") if isinstance(meta, dict) else "?"
+    raise OutputError(f"--out {str(d)!r} holds another sweep ({other!r}, {len(runs) if isinstance(runs, list) else '?'} "
+                      f"runs; this one, {spec.name!r}, plans {len(tasks)} other or more runs); only the same sweep "
+                      "resumes there: choose a new directory, or pass --force to replace its index and sweep.json")
+
+
+def _run_locked(spec: SweepSpec, tasks: list[dict[str, Any]], out: Path, workers: int, backend: str,
+                address: str | None, force: bool, retry_failed: bool, progress: bool, stream: Any,
+                on_result: Callable[[dict[str, Any]], None] | None, be: Backend | None = None) -> SweepOutcome:
     runs_root = out / "runs"
     runs_root.mkdir(parents=True, exist_ok=True)
     write_json(out / MANIFEST, {"sweep": spec.as_dict(), "suite_version": SUITE_VERSION,
@@ -538,8 +671,8 @@ def run_sweep(
     bar = Progress(len(tasks), "sweep", skipped=skipped, stream=stream, enabled=progress)
     t0 = time.perf_counter()
     interrupted = False
+    signum = 0
     ran = 0
-    be: Backend | None = None
 
     def done(res: dict[str, Any]) -> None:
         nonlocal ran
@@ -550,14 +683,22 @@ def run_sweep(
 
     try:
         if todo:
-            be = make_executor(backend, min(workers, len(todo)), address)
+            if be is None:
+                be = make_executor(backend, min(workers, len(todo)), address)
             run_tasks(todo, runs_root, be, done)
+        if be is not None:
             be.close()
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         interrupted = True
+        signum = signal_of(exc)
         if be is not None:
             be.abort()
+    except BaseException:  # e.g. the disk is full: no worker outlives the command
+        if be is not None:
+            be.abort()
+        bar.close()
+        raise
     bar.close()
     rows = index_rows(tasks, runs_root)
     paths = write_index(rows, out)
-    return SweepOutcome(tasks, rows, ran, skipped, interrupted, time.perf_counter() - t0, paths)
+    return SweepOutcome(tasks, rows, ran, skipped, interrupted, time.perf_counter() - t0, paths, signum)

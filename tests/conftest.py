@@ -83,7 +83,7 @@ SLOW = {
 }
 #: Module-scoped fixtures that run commands (seconds each): every test using one is `slow`, and they all
 #: run in one xdist process (one xdist_group), so that the fixture is built once, not once per process.
-SHARED_FIXTURES = {"reproduced": True, "board": True, "saved": True, "serial_sweep": True, "paper_run": True,
+SHARED_FIXTURES = {"reproduced": True, "reproduced_full": True, "board": True, "saved": True, "serial_sweep": True, "paper_run": True,
                    "cli_pd_paper": True, "one_run": True, "cli_run": True, "hostile_sweep": True, "small_sweep": True,
                    "good_index": True, "small_index": True, "plugin_env": True, "faults_site": True, "rrd": True,
                    "graph": False}  # graph: parses the source once (not slow, but built once)
@@ -99,7 +99,10 @@ def pytest_collection_modifyitems(config, items):
         slow = name in names or "*" in names
         if slow:
             used.add((file, "*" if "*" in names else name))
-        for fx in getattr(item, "fixturenames", ()):
+        # a test parametrized over fixture names (request.getfixturevalue) uses the one its parameter names
+        params = getattr(getattr(item, "callspec", None), "params", {})
+        named = [v for v in params.values() if isinstance(v, str) and v in SHARED_FIXTURES]
+        for fx in named + list(getattr(item, "fixturenames", ())):
             if fx in SHARED_FIXTURES:
                 item.add_marker(pytest.mark.xdist_group(f"{file}:{fx}"))
                 slow = slow or SHARED_FIXTURES[fx]

@@ -41,7 +41,7 @@ SLOW = {
                        "test_workers_end_when_the_sweep_is_killed"},
     "test_figures.py": {"test_a_run_that_blew_up_still_draws", "test_build_figures_returns_drawn_figures"},
     "test_fuzzy.py": {"test_gradient_equals_finite_differences"},
-    "test_gym.py": {"test_a_builtin_controller_as_a_policy_is_its_own_run",
+    "test_gym.py": {"test_check_env_of_stable_baselines3_passes_without_warnings", "test_a_builtin_controller_as_a_policy_is_its_own_run",
                     "test_a_pd_policy_reproduces_tt3000_run_pd_on_paper_bit_for_bit",
                     "test_the_environment_example_of_docs_gym_runs", "test_the_policy_as_controller_example_of_docs_gym_runs"},
     "test_hardening.py": {"test_a_sweep_writes_only_into_a_new_empty_or_sweep_directory"},
@@ -58,7 +58,7 @@ SLOW = {
                      "test_torque_limit_clips_both_signs", "test_uncapped_supervisor_overshoots_in_one_period_and_diverges"},
     "test_layers.py": {"test_no_third_party_simulator_in_controllers"},
     "test_loop.py": {"test_halving_sim_dt_changes_paper_metrics_by_less_than_one_percent"},
-    "test_packaging.py": {"test_a_process_started_in_the_checkout_finds_the_subpackages"},
+    "test_packaging.py": {"test_a_wheel_holds_the_linked_folders_as_files", "test_a_process_started_in_the_checkout_finds_the_subpackages"},
     "test_plugins.py": {"test_broken_and_conflicting_plugins_break_nothing_else",
                         "test_each_fault_fails_its_run_via_the_cli_naming_the_plugin",
                         "test_every_discovered_controller_passes_the_contract_kit",
@@ -80,6 +80,13 @@ SLOW = {
                       "test_sweep_file_with_grids_and_flags", "test_tune_writes_a_params_file_that_runs_accept",
                       "test_two_workers_give_the_identical_index"},
     "test_viewer.py": {"test_serve_web_serves_then_stops_its_whole_process_group"},
+    # measured 1.5 s or more idle (pytest -m "not slow" --durations), added with issues 19, 21, 23, 24
+    "test_mlp_policy.py": {"test_sb3_predict_is_the_numpy_network"},
+    "test_nn_adaptive.py": {"test_weights_stay_bounded_under_the_e_modification", "test_without_the_e_modification_the_weights_drift_out_of_that_ball"},
+    "test_repetitive.py": {"test_on_the_arm_it_learns_the_periodic_disturbance_and_not_the_incommensurate_one"},
+    "test_rl_vector.py": {"test_stable_baselines3_make_vec_env_with_subproc_vec_env"},
+    "test_runlog_race.py": {"test_state_file_is_never_seen_partly_written"},
+    "test_sliding_mode.py": {"test_a_disturbance_above_the_stated_bound_breaks_the_reaching_guarantee", "test_s_reaches_the_boundary_layer_within_the_time_the_source_bounds"},
 }
 #: Module-scoped fixtures that run commands (seconds each): every test using one is `slow`, and they all
 #: run in one xdist process (one xdist_group), so that the fixture is built once, not once per process.

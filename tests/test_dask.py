@@ -13,6 +13,8 @@ import pytest
 from tt3000.runner.cli.app import main
 from tt3000.runner.config.errors import InputError
 
+pytestmark = pytest.mark.slow  # every test here runs real commands
+
 PD_FILE = "from tt3000.controllers.pd import PD as C\n"
 FAILING = ("from tt3000.controllers.pd import PD\n\n\nclass C(PD):\n"
            "    def update(self, t, dt, state, ref):\n        raise RuntimeError('always')\n")

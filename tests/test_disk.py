@@ -16,6 +16,8 @@ import pytest
 
 from tt3000.runner.cli.app import main
 
+pytestmark = pytest.mark.slow  # every test here runs real commands
+
 
 def cli(*args: str, fsize: int | None = None, cwd: Path | None = None) -> subprocess.CompletedProcess:
     env = {**os.environ, "MUJOCO_GL": "disable", "RERUN_ANALYTICS": "0"}

@@ -16,6 +16,8 @@ import pytest
 
 from tt3000.runner.cli.app import main
 
+pytestmark = pytest.mark.slow  # every test here runs real commands
+
 RUN = ["run", "--controller", "pd", "--scenario", "paper", "--set", "duration=0.05", "--no-record"]
 SWEEP = ["sweep", "--controller", "pd", "--scenario", "suite-nominal", "--set", "duration=0.05", "--workers", "1", "-q"]
 

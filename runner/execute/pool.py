@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from tt3000.runner.config.files import write_json
+from tt3000.runner.config.process import die_with_parent
 from tt3000.runner.execute import reaper
 from tt3000.runner.execute.task import RUN_SPEC, Backend, Task, execute_task, failed_metrics, write_run_spec
 from tt3000.runner.sim.limits import ENDED_BY_LIMIT, Limits
@@ -111,15 +112,7 @@ def _context() -> Any:
 
 def _die_with_parent(parent: int) -> None:
     """End this process when ``parent`` ends (even by SIGKILL)."""
-    if sys.platform.startswith("linux"):
-        try:
-            import ctypes
-
-            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-        except (OSError, AttributeError):
-            pass
-    if os.getppid() != parent:  # the parent died before the line above
-        os._exit(1)
+    die_with_parent(parent)
 
     def watch() -> None:
         while True:

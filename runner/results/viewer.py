@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from tt3000.runner.config.errors import InputError
+from tt3000.runner.config.process import die_with_parent
 
 INSTALL_HINT = "install rerun-sdk into this Python environment: python -m pip install rerun-sdk"
 #: How long serve_web waits for the page to answer before it gives up.
@@ -306,15 +307,7 @@ def _die_with(parent: int) -> Any:
 
     def setup() -> None:
         os.setsid()
-        if sys.platform.startswith("linux"):
-            try:
-                import ctypes
-
-                ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-            except (OSError, AttributeError):
-                pass
-        if os.getppid() != parent:  # the parent died before the line above
-            os._exit(1)
+        die_with_parent(parent)
 
     return setup
 
